@@ -1,0 +1,49 @@
+# Two commands on a fresh Debian 12 machine:  make case   and   make test
+# Both run `setup` first, which installs what is missing and is a no-op afterwards.
+
+PYTHON   := .venv/bin/python
+DEB_PKGS := python3-dolfinx python3-gmsh python3-mpi4py python3-petsc4py python3-venv openmpi-bin \
+            libopenblas0-pthread python3-scipy
+CASE     ?= tube_neohooke
+FIDELITY ?= fast
+NP       ?= 2
+SUDO     := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+# mpirun refuses to run as root unless told; harmless for other users.
+export OMPI_ALLOW_RUN_AS_ROOT := 1
+export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
+export OMPI_MCA_rmaps_base_oversubscribe := 1
+
+.PHONY: setup case test test-fast test-mpi bench lint clean
+
+setup: .venv/.setup-done
+
+.venv/.setup-done: pyproject.toml constraints.txt
+	@dpkg -s $(DEB_PKGS) >/dev/null 2>&1 || { \
+	  echo "installing Debian packages: $(DEB_PKGS)"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $(DEB_PKGS); }
+	@[ -x $(PYTHON) ] || /usr/bin/python3 -m venv --system-site-packages .venv
+	$(PYTHON) -m pip install -q --upgrade -c constraints.txt -e ".[dev]"
+	@$(PYTHON) -c "import dolfinx, numpy; assert numpy.__version__.startswith('1.24'), numpy.__version__"
+	@touch $@
+
+case: setup
+	$(PYTHON) -m fem run cases/$(CASE).toml --fidelity $(FIDELITY)
+
+test: setup
+	$(PYTHON) -m pytest -q tests
+
+test-fast: setup
+	$(PYTHON) -m pytest -q -m "not slow and not mpi" tests
+
+test-mpi: setup
+	$(PYTHON) -m pytest -q -m mpi tests
+
+bench: setup
+	$(PYTHON) -m fem.bench --np $(NP)
+
+lint: setup
+	$(PYTHON) -m ruff check .
+
+clean:
+	rm -rf results/*/ results/*.json .pytest_cache

@@ -1,0 +1,1 @@
+"""Finite-strain FEM for soft pneumatic actuators on dolfinx 0.5."""

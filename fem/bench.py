@@ -1,0 +1,70 @@
+"""``make bench``: cost and accuracy of the verification scenes per fidelity and rank count.
+
+Each configuration runs as its own ``mpirun -n R python -m fem run`` process (so wall times
+include start-up and JIT as a user sees them; the per-phase split is in each sidecar), and
+its record goes to ``results/bench/core.json``:
+    scene, fidelity, ranks, dofs, wall_s, solve_s, newton_iterations, steps, error_rel.
+error_rel is the largest relative error of the inner radius against the 1D radial solution
+of the same energy over all load steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+SCENES = ["tube_neohooke", "tube_yeoh", "tube_fiber", "sphere_neohooke"]
+BOUNDS = {"fast": 5e-3, "accurate": 5e-4}  # the solver-core issue's tube bounds
+
+
+def run_one(scene: str, fidelity: str, ranks: int, out: Path) -> dict:
+    cmd = [sys.executable, "-m", "fem", "run", f"cases/{scene}.toml", "--fidelity", fidelity, "--out", str(out),
+           "--no-render", "--no-fields", "--quiet"]
+    if ranks > 1:
+        cmd = [shutil.which("mpirun") or "mpirun", "-n", str(ranks), *cmd]
+    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if proc.returncode != 0:
+        return {"scene": scene, "fidelity": fidelity, "ranks": ranks, "status": "failed",
+                "message": (proc.stderr.strip().splitlines() or ["?"])[-1]}
+    side = json.loads((out / "sidecar.json").read_text())
+    return {
+        "scene": scene, "fidelity": fidelity, "ranks": ranks, "status": side["status"],
+        "dofs": side["mesh"]["dofs"], "cells": side["mesh"]["cells"], "mesh_size_mm": side["mesh"]["mesh_size_mm"],
+        "wall_s": round(side["wall_s"]["total_s"], 3), "solve_s": round(side["wall_s"]["solve_s"], 3),
+        "assemble_s": round(side["wall_s"]["assemble_s"], 3),
+        "linear_solve_s": round(side["wall_s"]["linear_solve_s"], 3),
+        "newton_iterations": side["newton_iterations_total"], "steps": side["steps"],
+        "failed_steps": side["failed_steps"], "error_rel": side["error_rel_max"],
+        "bound_rel": BOUNDS.get(fidelity), "within_bound": side["error_rel_max"] <= BOUNDS.get(fidelity, 1.0),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m fem.bench")
+    ap.add_argument("--np", type=int, default=2, help="the parallel rank count besides 1")
+    ap.add_argument("--scenes", nargs="*", default=SCENES)
+    ap.add_argument("--out", type=Path, default=Path("results/bench"))
+    args = ap.parse_args(argv)
+    records = []
+    for scene in args.scenes:
+        for fidelity in ("fast", "accurate"):
+            for ranks in sorted({1, args.np}):
+                rec = run_one(scene, fidelity, ranks, args.out / "runs" / f"{scene}-{fidelity}-np{ranks}")
+                print(json.dumps(rec), flush=True)
+                records.append(rec)
+    args.out.mkdir(parents=True, exist_ok=True)
+    tmp = args.out / "core.json.partial"
+    tmp.write_text(json.dumps(records, indent=1))
+    tmp.rename(args.out / "core.json")
+    print(f"wrote {args.out / 'core.json'}")
+    return 0 if all(r["status"] == "completed" and r["within_bound"] for r in records) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""Command line: ``python -m fem run|mesh|check-tangent|stability ...``.
+
+Bad input ends with one line ``error: ...`` and exit code 2; a load ramp that cannot be
+completed ends with exit code 3 (its converged steps are kept, marked INCOMPLETE).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from geometry import GeometryError
+from materials.errors import MaterialError
+
+from .errors import ConvergenceError, SceneError
+
+EXIT_INPUT, EXIT_CONVERGENCE = 2, 3
+
+
+def _petsc_pairs(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        key, sep, val = item.partition("=")
+        if not sep or not key:
+            raise SceneError(f"--petsc {item!r}: expected KEY=VALUE, e.g. ksp_type=gmres")
+        out[key.lstrip("-")] = val
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m fem", description="Soft pneumatic actuator FEM (dolfinx 0.5)")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a scene and write its result folder")
+    r.add_argument("scene", type=Path)
+    r.add_argument("--fidelity", default=None, help="a [fidelity.<name>] of the scene (default: its own)")
+    r.add_argument("--out", type=Path, default=None, help="result folder (default results/<scene>-<fidelity>)")
+    r.add_argument("--petsc", action="append", default=[], metavar="KEY=VALUE",
+                   help="PETSc option of the solver, e.g. --petsc snes_monitor= --petsc ksp_type=gmres")
+    r.add_argument("--no-fields", action="store_true", help="skip XDMF output")
+    r.add_argument("--no-render", action="store_true", help="skip the PNG render")
+    r.add_argument("--quiet", action="store_true")
+    m = sub.add_parser("mesh", help="write the scene's tagged mesh for ParaView or another solver")
+    m.add_argument("scene", type=Path)
+    m.add_argument("--format", choices=["vtu", "inp", "msh"], default="vtu")
+    m.add_argument("--fidelity", default=None)
+    m.add_argument("--out", type=Path, default=None)
+    t = sub.add_parser("check-tangent", help="compare the tangent with finite differences of the residual")
+    t.add_argument("scene", type=Path)
+    t.add_argument("--fidelity", default=None)
+    t.add_argument("--load", type=float, default=0.5, help="load parameter t of the checked state")
+    s = sub.add_parser("stability", help="Drucker stability of material presets")
+    s.add_argument("presets", nargs="*")
+    args = ap.parse_args(argv)
+
+    import dolfinx  # noqa: F401  (its import configures logging; quiet it afterwards)
+    from mpi4py import MPI
+
+    # The JIT compiler's build step (distutils) lowers the root logger to INFO on every
+    # compile; a filter keeps its chatter off the terminal for good.
+    logging.getLogger().addFilter(lambda record: record.levelno >= logging.WARNING)
+
+    rank0 = MPI.COMM_WORLD.rank == 0
+    try:
+        if args.cmd == "run":
+            from .run import run_scene
+
+            summary = run_scene(args.scene, args.fidelity, args.out, petsc=_petsc_pairs(args.petsc),
+                                quiet=args.quiet, fields=not args.no_fields, render=not args.no_render)
+            if not summary.ok:
+                raise ConvergenceError(f"{summary.message} (converged steps kept in {summary.folder})")
+        elif args.cmd == "mesh":
+            from geometry import write_mesh
+
+            from .scene import load_scene
+
+            scene = load_scene(args.scene)
+            fid = scene.fidelity(args.fidelity)
+            out = args.out or Path("results") / "mesh" / f"{scene.name}.{args.format}"
+            if rank0:
+                tags = write_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
+                                  out, args.format)
+                print(f"wrote {out}: volumes {tags.cells}, surfaces {tags.facets}")
+        elif args.cmd == "check-tangent":
+            from .diagnostics import tangent_check_scene
+
+            err = tangent_check_scene(args.scene, args.fidelity, args.load)
+            if rank0:
+                print(f"tangent vs central finite difference of the residual: relative error {err:.3e}")
+        elif args.cmd == "stability":
+            from materials.presets import law_from_preset, presets
+            from materials.stability import drucker_check
+
+            for name in args.presets or sorted(presets()):
+                print(f"{name}: {drucker_check(law_from_preset(name)).summary()}")
+    except (SceneError, GeometryError, MaterialError) as exc:
+        if rank0:
+            print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except ConvergenceError as exc:
+        if rank0:
+            print(f"error: {exc}", file=sys.stderr)
+        return EXIT_CONVERGENCE
+    return 0

@@ -1,0 +1,199 @@
+"""Result folders: XDMF fields, CSV/JSON history, a sidecar of provenance, a PNG render.
+
+A run writes into ``<out>.partial-<pid>`` and renames it to ``<out>`` only when the folder
+is complete, so an interrupted or rejected run never leaves a half-written result.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import ufl
+from dolfinx import fem, io
+from mpi4py import MPI
+
+from .problem import Mechanics
+
+
+def versions() -> dict[str, str]:
+    import basix
+    import dolfinx
+    import ffcx
+    import gmsh
+    import petsc4py
+    from petsc4py import PETSc
+
+    return {
+        "python": platform.python_version(),
+        "dolfinx": dolfinx.__version__,
+        "ufl": ufl.__version__,
+        "ffcx": ffcx.__version__,
+        "basix": basix.__version__,
+        "petsc": ".".join(str(v) for v in PETSc.Sys.getVersion()),
+        "petsc4py": petsc4py.__version__,
+        "gmsh": gmsh.__version__,
+        "numpy": np.__version__,
+        "mpi": MPI.Get_library_version().splitlines()[0].strip(),
+    }
+
+
+class ResultFolder:
+    """Collective writer of one run's folder."""
+
+    def __init__(self, final: Path, comm: MPI.Comm) -> None:
+        self.comm = comm
+        self.final = final
+        tag = comm.bcast(os.getpid(), root=0)
+        self.path = final.with_name(f"{final.name}.partial-{tag}")
+        if comm.rank == 0:
+            shutil.rmtree(self.path, ignore_errors=True)
+            self.path.mkdir(parents=True)
+        comm.barrier()
+        self.xdmf: io.XDMFFile | None = None
+
+    # ---------------------------------------------------------------- fields
+    def open_fields(self, mech: Mechanics) -> None:
+        """Fields live on the geometry's own Lagrange space, which XDMF can store."""
+        mesh = mech.mesh
+        gdeg = mesh.ufl_domain().ufl_coordinate_element().degree()
+        self.Vout = fem.VectorFunctionSpace(mesh, ("CG", gdeg))
+        self.u_out = fem.Function(self.Vout, name="displacement_mm")
+        Q = fem.FunctionSpace(mesh, ("DG", 0))
+        self.J_out = fem.Function(Q, name="J")
+        self.vm_out = fem.Function(Q, name="von_mises_cauchy_MPa")
+        self.region_out = fem.Function(Q, name="region")
+        pts = Q.element.interpolation_points()
+        self.J_expr = fem.Expression(ufl.det(mech.F), pts)
+        self.vm_exprs = []
+        for name, sigma in mech.cauchy().items():
+            s = ufl.dev(sigma)
+            cells = mech.cell_tags.find(mech.cell_names[name])
+            self.vm_exprs.append((fem.Expression(ufl.sqrt(1.5 * ufl.inner(s, s)), pts), cells))
+            self.region_out.x.array[cells] = mech.cell_names[name]
+        self.mech = mech
+        self.xdmf = io.XDMFFile(self.comm, str(self.path / "fields.xdmf"), "w")
+        self.xdmf.write_mesh(mesh)
+        self.xdmf.write_meshtags(mech.cell_tags)
+        self.write_fields(0.0)
+
+    def _update(self) -> None:
+        self.u_out.interpolate(self.mech.u)
+        self.J_out.interpolate(self.J_expr)
+        for expr, cells in self.vm_exprs:
+            self.vm_out.interpolate(expr, cells)
+
+    def write_fields(self, t: float) -> None:
+        assert self.xdmf is not None
+        self._update()
+        for f in (self.u_out, self.J_out, self.vm_out, self.region_out):
+            self.xdmf.write_function(f, t)
+
+    # ---------------------------------------------------------------- tables
+    def write_history(self, rows: list[dict[str, Any]], units: dict[str, str]) -> None:
+        if self.comm.rank != 0:
+            return
+        (self.path / "history.json").write_text(json.dumps({"units": units, "steps": rows}, indent=1))
+        if rows:
+            keys = list(rows[0].keys())
+            with (self.path / "history.csv").open("w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow([f"{k} [{units[k]}]" if units.get(k) else k for k in keys])
+                for r in rows:
+                    w.writerow([r.get(k, "") for k in keys])
+
+    def write_json(self, name: str, data: dict[str, Any]) -> None:
+        if self.comm.rank == 0:
+            (self.path / name).write_text(json.dumps(data, indent=1, default=_jsonable))
+
+    def write_text(self, name: str, text: str) -> None:
+        if self.comm.rank == 0:
+            (self.path / name).write_text(text)
+
+    # ---------------------------------------------------------------- render
+    def render(self, title: str) -> str:
+        """deformed.vtu (the deformed mesh with |u|, for ParaView) and an off-screen deformed.png.
+
+        The PNG is drawn by ``fem.render`` in a child process: VTK's software OpenGL crashes
+        (std::bad_alloc) when it shares a process with the PETSc/MUMPS stack here.
+        """
+        from dolfinx import plot
+
+        self._update()
+        topo, _, x = plot.create_vtk_mesh(self.Vout)
+        disp = self.u_out.x.array.reshape(-1, 3)
+        gathered = self.comm.gather((topo, x, disp), root=0)
+        if self.comm.rank != 0:
+            return ""
+        import meshio
+
+        # VTK connectivity of a P2 tet lists its 10 nodes in VTK order: meshio's tetra10.
+        npe = int(topo[0])
+        cells, points, ulist, offset = [], [], [], 0
+        for topo_r, x_r, d_r in gathered:
+            conn = topo_r.reshape(-1, npe + 1)[:, 1:] + offset
+            cells.append(conn)
+            points.append(x_r + d_r)
+            ulist.append(d_r)
+            offset += len(x_r)
+        kind = {4: "tetra", 10: "tetra10"}[npe]
+        u_all = np.concatenate(ulist)
+        m = meshio.Mesh(np.concatenate(points), [(kind, np.concatenate(cells))],
+                        point_data={"displacement_mm": u_all, "u_magnitude_mm": np.linalg.norm(u_all, axis=1)})
+        vtu = self.path / "deformed.vtu"
+        m.write(vtu)
+        try:
+            cmd = [sys.executable, "-m", "fem.render", str(vtu), str(self.path / "deformed.png"), title]
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return f"render failed: {exc}"
+        if proc.returncode != 0 or not (self.path / "deformed.png").exists():
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+            print(f"warning: no PNG render ({tail[0]})", flush=True)
+            return f"render failed: {tail[0]}"
+        return "deformed.png"
+
+    # ---------------------------------------------------------------- finish
+    def close(self) -> None:
+        if self.xdmf is not None:
+            self.xdmf.close()
+            self.xdmf = None
+
+    def commit(self) -> Path:
+        """Move the finished folder into place (replacing an older result of the same name)."""
+        self.close()
+        self.comm.barrier()
+        if self.comm.rank == 0:
+            if self.final.exists():
+                shutil.rmtree(self.final)
+            self.path.rename(self.final)
+        self.comm.barrier()
+        return self.final
+
+    def discard(self) -> None:
+        self.close()
+        self.comm.barrier()
+        if self.comm.rank == 0:
+            shutil.rmtree(self.path, ignore_errors=True)
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    return str(o)
+
+
+def command_line() -> str:
+    return " ".join(sys.argv)

@@ -1,0 +1,144 @@
+"""The finite-strain boundary-value problem of a scene.
+
+Total potential (reference configuration, mm-N-MPa):
+    Pi(u) = sum_regions int W_r(F) dX  -  int b . u dX
+and the residual adds the follower pressure of every pressurized surface:
+    R(u; v) = dPi(u; v) + sum_s p_s int J F^-T N . v dA,
+i.e. the traction -p n da of the air on the deformed wall, pulled back with Nanson's
+formula.  The tangent is the Gateaux derivative of R, so it contains the (non-symmetric)
+load stiffness of the follower pressure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from dolfinx import mesh as dmesh
+from petsc4py import PETSc
+
+from materials.energy import strain_energy
+
+from .errors import SceneError
+from .fibers import fiber_direction
+from .scene import COMPONENTS, Fidelity, ResolvedMaterial, Scene, resolve_material
+
+
+def follower_pressure(p: fem.Constant, F, N, v, ds):
+    """Virtual work of a pressure p that follows the deformed surface: p J F^-T N . v."""
+    return p * ufl.det(F) * ufl.dot(ufl.inv(F).T * N, v) * ds
+
+
+@dataclass
+class Mechanics:
+    mesh: dmesh.Mesh
+    cell_tags: dmesh.MeshTags
+    facet_tags: dmesh.MeshTags
+    cell_names: dict[str, int]
+    facet_names: dict[str, int]
+    V: fem.FunctionSpace
+    u: fem.Function
+    F: ufl.core.expr.Expr
+    R: ufl.Form
+    dR: ufl.Form
+    bcs: list
+    pressures: list[tuple[fem.Constant, object]]
+    materials: dict[str, ResolvedMaterial]
+    energy_density: dict[str, ufl.core.expr.Expr]
+    dx: ufl.Measure
+    ds: ufl.Measure
+    scene: Scene
+    fidelity: Fidelity
+
+    def set_load(self, t: float) -> None:
+        for const, spec in self.pressures:
+            const.value = spec.value_MPa(t)
+
+    def pressure_MPa(self) -> list[float]:
+        return [float(c.value) for c, _ in self.pressures]
+
+    @property
+    def dofs(self) -> int:
+        im = self.V.dofmap.index_map
+        return im.size_global * self.V.dofmap.index_map_bs
+
+    def cauchy(self):
+        """Cauchy stress sigma = J^-1 P F^T with P = dW/dF, per region (for output)."""
+        Fv = ufl.variable(self.F)
+        out = {}
+        for name, mat in self.materials.items():
+            W = strain_energy(Fv, mat.iso, mat.vol, self._fibers(mat))
+            out[name] = ufl.diff(W, Fv) * Fv.T / ufl.det(Fv)
+        return out
+
+    def _fibers(self, mat: ResolvedMaterial):
+        return region_fibers(mat, ufl.SpatialCoordinate(self.mesh), self.scene.geometry)
+
+
+def region_fibers(mat: ResolvedMaterial, x, geometry: dict):
+    """(law, unit direction a0(X)) of every fiber family of a region."""
+    return [(fib, fiber_direction(spec.direction, x, spec.pitch_deg, geometry)) for fib, spec in mat.fibers]
+
+
+def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tags, tags,
+                    materials: dict[str, ResolvedMaterial] | None = None) -> Mechanics:
+    for region in scene.materials:
+        if region not in tags.cells:
+            raise SceneError(f"scene.materials.{region}: no such volume (geometry has {', '.join(tags.cells)})")
+    for region in tags.cells:
+        if region not in scene.materials:
+            raise SceneError(f"scene.materials: volume '{region}' has no material")
+
+    def facet_ids(where: str, names) -> list[int]:
+        ids = []
+        for n in names:
+            if n not in tags.facets:
+                raise SceneError(f"{where}: no surface '{n}' (geometry has {', '.join(tags.facets)})")
+            ids.append(tags.facets[n])
+        return ids
+
+    V = fem.VectorFunctionSpace(mesh, ("CG", fidelity.degree))
+    u = fem.Function(V, name="displacement_mm")
+    v = ufl.TestFunction(V)
+    du = ufl.TrialFunction(V)
+    md = {"quadrature_degree": fidelity.quadrature_degree}
+    dx = ufl.Measure("dx", domain=mesh, subdomain_data=cell_tags, metadata=md)
+    ds = ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags, metadata=md)
+    F = ufl.variable(ufl.Identity(3) + ufl.grad(u))
+    x = ufl.SpatialCoordinate(mesh)
+
+    if materials is None:
+        materials = {name: resolve_material(name, spec) for name, spec in scene.materials.items()}
+    Pi = 0
+    densities = {}
+    for name, mat in materials.items():
+        W = strain_energy(F, mat.iso, mat.vol, region_fibers(mat, x, scene.geometry))
+        densities[name] = W
+        Pi = Pi + W * dx(tags.cells[name])
+        if scene.gravity_m_s2 is not None and mat.density_kg_m3 > 0:
+            # rho g in N/mm^3: kg/m^3 * m/s^2 = N/m^3 = 1e-9 N/mm^3
+            b = ufl.as_vector([1e-9 * mat.density_kg_m3 * g for g in scene.gravity_m_s2])
+            Pi = Pi - ufl.dot(b, u) * dx(tags.cells[name])
+    R = ufl.derivative(Pi, u, v)
+    N = ufl.FacetNormal(mesh)
+    pressures = []
+    for i, spec in enumerate(scene.pressures):
+        p = fem.Constant(mesh, PETSc.ScalarType(0.0))
+        for fid in facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces):
+            R = R + follower_pressure(p, F, N, v, ds(fid))
+        pressures.append((p, spec))
+    dR = ufl.derivative(R, u, du)
+
+    fdim = mesh.topology.dim - 1
+    mesh.topology.create_connectivity(fdim, mesh.topology.dim)
+    bcs = []
+    for i, bc in enumerate(scene.bcs):
+        facets = np.concatenate([facet_tags.find(fid) for fid in facet_ids(f"scene.bc[{i}].surfaces", bc.surfaces)])
+        for comp in bc.fix:
+            sub = V.sub(COMPONENTS[comp])
+            dofs = fem.locate_dofs_topological(sub, fdim, facets)
+            bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
+    return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F, R, dR, bcs,
+                     pressures, materials, densities, dx, ds, scene, fidelity)

@@ -1,0 +1,178 @@
+"""Run one scene: mesh, mechanics, load ramp, quantities of interest, result folder."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mpi4py import MPI
+
+from geometry import create_mesh
+
+from .errors import SceneError
+from .output import ResultFolder, command_line, versions
+from .problem import build_mechanics
+from .qoi import build_qois
+from .radial import radial_inflation
+from .scene import PRESSURE_UNITS_TO_MPA, Scene, load_scene, resolve_material
+from .solver import MinDetF, NewtonSolver, ramp
+
+
+@dataclass
+class RunSummary:
+    status: str  # "completed" | "stopped" (stop criterion) | "incomplete" (no convergence)
+    message: str
+    folder: Path
+    dofs: int
+    ranks: int
+    wall_s: dict[str, float]
+    newton_iterations: int
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    error_rel: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("completed", "stopped")
+
+
+def _say(comm: MPI.Comm, quiet: bool, msg: str) -> None:
+    if comm.rank == 0 and not quiet:
+        print(msg, flush=True)
+
+
+def run_scene(
+    scene: Scene | str | Path,
+    fidelity: str | None = None,
+    out: Path | None = None,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    quiet: bool = False,
+    petsc: dict[str, Any] | None = None,
+    fields: bool = True,
+    render: bool = True,
+) -> RunSummary:
+    t_start = time.perf_counter()
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
+    fid = scene.fidelity(fidelity)
+    fid_name = fidelity or scene.default_fidelity
+    if petsc:
+        solver_spec = dataclasses.replace(scene.solver, petsc={**scene.solver.petsc, **petsc})
+        scene = dataclasses.replace(scene, solver=solver_spec)
+    # Every input check happens before anything is written.
+    materials = {name: resolve_material(name, spec) for name, spec in scene.materials.items()}
+    for name, mat in materials.items():
+        if not mat.stability.stable:
+            _say(comm, False, f"warning: scene.materials.{name} is not Drucker-stable: {mat.stability.summary()}")
+    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order, comm)
+    t_mesh = time.perf_counter()
+    mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
+    qois = build_qois(mech)
+    ref = scene.reference
+    if ref is not None and ref.kind not in ("radial_tube", "radial_sphere"):
+        raise SceneError(f"scene.reference.kind: '{ref.kind}' must be radial_tube or radial_sphere")
+    ncells = comm.allreduce(mesh.topology.index_map(3).size_local, op=MPI.SUM)
+    _say(comm, quiet, f"{scene.name} [{fid_name}]: {ncells} cells, {mech.dofs} DOFs, P{fid.degree}, "
+                      f"{comm.size} rank(s)")
+
+    folder = ResultFolder(Path(out) if out else Path("results") / f"{scene.name}-{fid_name}", comm)
+    try:
+        min_j = MinDetF(mech.u, fid.quadrature_degree)
+        solver = NewtonSolver(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, min_jacobian=min_j)
+        if fields:
+            folder.open_fields(mech)
+        t_setup = time.perf_counter()
+
+        def on_converged(t: float) -> dict[str, float]:
+            if fields:
+                folder.write_fields(t)
+            return {k: f() for k, f in qois.items()}
+
+        def should_stop(values: dict[str, float]) -> str | None:
+            st = scene.stop
+            if st is not None and values[st.qoi] > st.above:
+                return f"stop criterion reached: {st.qoi} = {values[st.qoi]:.6g} > {st.above:g}"
+            return None
+
+        breaks = tuple(t for p in scene.pressures for t, _ in p.path)
+        result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
+                      on_converged, should_stop, None if quiet else (lambda m: _say(comm, False, m)),
+                      min_jacobian=min_j, breakpoints=breaks)
+        t_solve = time.perf_counter()
+
+        rows = []
+        for s in result.steps:
+            rows.append({"step": s.step, "t": s.t, "dt": s.dt,
+                         **{f"p{i}_{p.unit}": p.value_MPa(s.t) / PRESSURE_UNITS_TO_MPA[p.unit]
+                            for i, p in enumerate(scene.pressures)},
+                         "newton_iterations": s.newton_iterations, "residual_norm_N": s.residual_norm,
+                         "min_detF": s.min_detF, "wall_s": s.wall_s, "assemble_s": s.assemble_s,
+                         "linear_solve_s": s.solve_s, **s.values})
+        units = {"t": "-", "dt": "-", "residual_norm_N": "N", "wall_s": "s", "assemble_s": "s",
+                 "linear_solve_s": "s", **{f"p{i}_{p.unit}": p.unit for i, p in enumerate(scene.pressures)},
+                 **{q.name: q.unit or _unit_from_name(q.name) for q in scene.qois}}
+        error_rel = None
+        if ref is not None and rows:
+            mat = materials[next(iter(materials))]
+            p_list = [scene.pressures[0].value_MPa(r["t"]) for r in rows]
+            exact = radial_inflation(mat, scene.geometry["inner_radius_mm"], scene.geometry["outer_radius_mm"],
+                                     p_list, "tube" if ref.kind == "radial_tube" else "sphere", ref.n_elements)
+            for r, e in zip(rows, exact):
+                r[f"reference_{ref.qoi}"] = float(e)
+                r["error_rel"] = abs(r[ref.qoi] - e) / abs(e)
+            units[f"reference_{ref.qoi}"] = units.get(ref.qoi, "")
+            error_rel = max(r["error_rel"] for r in rows)
+        t_ref = time.perf_counter()
+
+        status = ("stopped" if result.stopped_early else "completed") if result.completed else "incomplete"
+        png = folder.render(f"{scene.name} [{fid_name}] t={result.t_reached:.3g}") if render and rows else ""
+        wall = {"mesh_s": t_mesh - t_start, "setup_s": t_setup - t_mesh, "solve_s": t_solve - t_setup,
+                "reference_s": t_ref - t_solve, "total_s": time.perf_counter() - t_start,
+                "assemble_s": sum(s.assemble_s for s in result.steps),
+                "linear_solve_s": sum(s.solve_s for s in result.steps)}
+        folder.write_history(rows, units)
+        folder.write_json("sidecar.json", {
+            "scene": scene.name, "scene_file": scene.path, "scene_toml": scene.source, "command": command_line(),
+            "status": status, "message": result.message, "t_reached": result.t_reached,
+            "fidelity": {"name": fid_name, **dataclasses.asdict(fid)},
+            "geometry": {"builder": scene.geometry_builder, **scene.geometry},
+            "materials": {n: _material_record(m) for n, m in materials.items()},
+            "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver)},
+            "mesh": {"cells": ncells, "mesh_size_mm": fid.mesh_size_mm, "geometry_order": fid.geometry_order,
+                     "dofs": mech.dofs, "element": f"P{fid.degree}"},
+            "ranks": comm.size, "versions": versions(), "wall_s": wall,
+            "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
+            "domain_cuts": solver.cuts, "steps": len(rows), "error_rel_max": error_rel,
+            "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
+        })
+        if status == "incomplete":
+            folder.write_text("INCOMPLETE", result.message + "\n")
+        final = folder.commit()
+    except BaseException:
+        folder.discard()
+        raise
+    _say(comm, quiet, f"{status}: {result.message}; {len(rows)} steps, {result.total_newton_iterations} Newton "
+                      f"iterations, {wall['total_s']:.1f} s -> {final}")
+    return RunSummary(status, result.message, final, mech.dofs, comm.size, wall, result.total_newton_iterations,
+                      rows, error_rel)
+
+
+def _unit_from_name(name: str) -> str:
+    for suffix in ("mm", "kPa", "MPa", "deg", "N", "mL", "mmHg"):
+        if name.endswith("_" + suffix):
+            return suffix
+    return ""
+
+
+def _material_record(m) -> dict[str, Any]:
+    rec: dict[str, Any] = {"law": type(m.iso).__name__, "params": dataclasses.asdict(m.iso),
+                           "mu0_MPa": m.iso.mu0, "kappa_MPa": m.vol.kappa_MPa,
+                           "fibers": [{"E_MPa": f.E_MPa, **dataclasses.asdict(s)} for f, s in m.fibers],
+                           "density_kg_m3": m.density_kg_m3, "drucker": m.stability.summary()}
+    if hasattr(m.iso, "coeffs"):
+        rec["energy_series"] = {"coeffs_MPa": list(m.iso.coeffs), "exponents": list(m.iso.exponents),
+                                "fit_error_rel": m.iso.fit_error}
+    return rec
+

@@ -1,0 +1,400 @@
+"""Scenes: TOML files read with tomllib into frozen, validated dataclasses.
+
+Every field carries its unit in its name (``_mm``, ``_MPa``, ``_kPa``, ``_s``).  An unknown
+key, a missing key or a value of the wrong type or range fails with one line naming the
+field, e.g. ``scene.fidelity.fast.mesh_size_mm = -1 must be positive``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from geometry import builder as geometry_builder
+from materials.errors import MaterialError
+from materials.laws import Fiber, IsoLaw, Volumetric
+from materials.presets import law_from_preset, make_law, preset
+from materials.stability import StabilityReport, drucker_check
+
+from .errors import SceneError
+
+# Pressure units accepted at the boundary; inside everything is MPa.
+PRESSURE_UNITS_TO_MPA = {"MPa": 1.0, "kPa": 1e-3, "Pa": 1e-6, "mmHg": 133.322387415e-6, "psi": 6.894757e-3}
+COMPONENTS = {"x": 0, "y": 1, "z": 2}
+
+
+def _fail(where: str, msg: str) -> typing.NoReturn:
+    raise SceneError(f"{where}: {msg}")
+
+
+def _positive(where: str, v: float) -> None:
+    if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        _fail(where, f"{v!r} must be a positive number")
+
+
+# --------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Fidelity:
+    mesh_size_mm: float
+    degree: int = 2
+    quadrature_degree: int = 4
+    geometry_order: int = 2
+    dt_initial: float = 0.1
+    dt_min: float = 1e-4
+    dt_max: float = 0.25
+
+    def check(self, where: str) -> None:
+        _positive(f"{where}.mesh_size_mm", self.mesh_size_mm)
+        if self.degree not in (1, 2):
+            _fail(f"{where}.degree", f"{self.degree} must be 1 or 2")
+        if not 1 <= self.quadrature_degree <= 8:
+            _fail(f"{where}.quadrature_degree", f"{self.quadrature_degree} must be in 1..8")
+        if self.geometry_order not in (1, 2):
+            _fail(f"{where}.geometry_order", f"{self.geometry_order} must be 1 or 2")
+        for name in ("dt_initial", "dt_min", "dt_max"):
+            _positive(f"{where}.{name}", getattr(self, name))
+        if not self.dt_min <= self.dt_initial <= self.dt_max:
+            _fail(where, f"need dt_min <= dt_initial <= dt_max, got {self.dt_min}, {self.dt_initial}, {self.dt_max}")
+
+
+@dataclass(frozen=True)
+class FiberSpec:
+    E_MPa: float
+    direction: str
+    pitch_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class MaterialSpec:
+    law: str = ""
+    preset: str = ""
+    params: dict[str, Any] = field(default_factory=dict)
+    kappa_MPa: float = 0.0
+    kappa_over_mu: float = 0.0
+    on_unstable: str = "warn"
+    density_kg_m3: float = 0.0
+    fibers: tuple[FiberSpec, ...] = ()
+
+
+@dataclass(frozen=True)
+class PressureSpec:
+    surfaces: tuple[str, ...]
+    path: tuple[tuple[float, float], ...]
+    unit: str = "kPa"
+
+    def value_MPa(self, t: float) -> float:
+        """Piecewise-linear pressure (MPa) at load parameter / time t."""
+        pts = self.path
+        if t <= pts[0][0]:
+            return pts[0][1] * PRESSURE_UNITS_TO_MPA[self.unit]
+        for (t0, p0), (t1, p1) in zip(pts, pts[1:]):
+            if t <= t1:
+                w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+                return (p0 + w * (p1 - p0)) * PRESSURE_UNITS_TO_MPA[self.unit]
+        return pts[-1][1] * PRESSURE_UNITS_TO_MPA[self.unit]
+
+
+@dataclass(frozen=True)
+class BCSpec:
+    surfaces: tuple[str, ...]
+    fix: tuple[str, ...] = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class QoISpec:
+    name: str
+    kind: str
+    surface: str = ""
+    axes: str = "xyz"
+    unit: str = ""
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    linear: str = "mumps"
+    rtol: float = 1e-9
+    atol: float = 1e-9
+    max_it: int = 30
+    line_search: str = "basic"
+    petsc: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    kind: str
+    qoi: str
+    n_elements: int = 400
+
+
+@dataclass(frozen=True)
+class StopSpec:
+    qoi: str
+    above: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    description: str
+    default_fidelity: str
+    geometry_builder: str
+    geometry: dict[str, Any]
+    materials: dict[str, MaterialSpec]
+    pressures: tuple[PressureSpec, ...]
+    bcs: tuple[BCSpec, ...]
+    fidelities: dict[str, Fidelity]
+    solver: SolverSpec
+    qois: tuple[QoISpec, ...]
+    gravity_m_s2: tuple[float, float, float] | None = None
+    reference: ReferenceSpec | None = None
+    stop: StopSpec | None = None
+    source: str = ""  # the TOML text, for the sidecar
+    path: str = ""
+
+    @property
+    def t_end(self) -> float:
+        return max(p.path[-1][0] for p in self.pressures) if self.pressures else 1.0
+
+    def fidelity(self, name: str | None) -> Fidelity:
+        key = name or self.default_fidelity
+        if key not in self.fidelities:
+            raise SceneError(f"--fidelity {key}: scene '{self.name}' defines {', '.join(sorted(self.fidelities))}")
+        return self.fidelities[key]
+
+
+# --------------------------------------------------------------------------------------
+# Strict conversion of TOML tables into the dataclasses above
+# --------------------------------------------------------------------------------------
+def _coerce(where: str, tp: Any, value: Any) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            _fail(where, f"{value!r} is not a number")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            _fail(where, f"{value!r} is not an integer")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            _fail(where, f"{value!r} is not a string")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list):
+            _fail(where, f"{value!r} is not a list")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(f"{where}[{i}]", args[0], v) for i, v in enumerate(value))
+        if len(value) != len(args):
+            _fail(where, f"needs {len(args)} entries, got {len(value)}")
+        return tuple(_coerce(f"{where}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
+    if origin is dict:
+        if not isinstance(value, dict):
+            _fail(where, f"{value!r} is not a table")
+        return dict(value)
+    if dataclasses.is_dataclass(tp):
+        return _build(where, tp, value)
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _coerce(where, inner[0], value)
+    raise TypeError(f"unsupported field type {tp}")  # a bug in this module, not bad input
+
+
+def _build(where: str, cls: type, table: Any) -> Any:
+    if not isinstance(table, dict):
+        _fail(where, f"{table!r} is not a table")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in table:
+        if key not in fields:
+            _fail(f"{where}.{key}", f"unknown key (expected one of {', '.join(fields)})")
+    kwargs = {}
+    for name, f in fields.items():
+        if name in table:
+            kwargs[name] = _coerce(f"{where}.{name}", hints[name], table[name])
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            _fail(f"{where}.{name}", "missing")
+    return cls(**kwargs)
+
+
+def _material(where: str, table: dict[str, Any]) -> MaterialSpec:
+    if not isinstance(table, dict):
+        _fail(where, "is not a table")
+    known = {f.name for f in dataclasses.fields(MaterialSpec)} - {"params"}
+    params = {k: v for k, v in table.items() if k not in known}
+    spec = _build(where, MaterialSpec, {k: v for k, v in table.items() if k in known})
+    spec = dataclasses.replace(spec, params=params)
+    if bool(spec.law) == bool(spec.preset):
+        _fail(where, "give exactly one of 'law' (with its parameters) or 'preset'")
+    if spec.preset and params:
+        _fail(f"{where}.{next(iter(params))}", "parameters cannot be combined with a preset")
+    if spec.on_unstable not in ("warn", "refuse"):
+        _fail(f"{where}.on_unstable", f"'{spec.on_unstable}' must be 'warn' or 'refuse'")
+    if (spec.kappa_MPa > 0) == (spec.kappa_over_mu > 0):
+        _fail(where, "give exactly one positive 'kappa_MPa' or 'kappa_over_mu' (volumetric stiffness)")
+    if spec.density_kg_m3 < 0:
+        _fail(f"{where}.density_kg_m3", f"{spec.density_kg_m3} must not be negative")
+    for i, fb in enumerate(spec.fibers):
+        if not (fb.E_MPa >= 0 and math.isfinite(fb.E_MPa)):
+            _fail(f"{where}.fibers[{i}].E_MPa", f"{fb.E_MPa} must be a non-negative number")
+    return spec
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene file; raise SceneError with one line on any problem."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: malformed TOML ({exc})") from None
+    return scene_from_dict(data, source=text, path=str(path))
+
+
+_TOP = {"scene", "geometry", "materials", "pressure", "bc", "fidelity", "solver", "qoi", "gravity", "reference", "stop"}
+
+
+def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> Scene:
+    for key in data:
+        if key not in _TOP:
+            _fail(f"scene.{key}", f"unknown section (expected one of {', '.join(sorted(_TOP))})")
+    head = data.get("scene")
+    if not isinstance(head, dict):
+        _fail("scene.scene", "missing [scene] table with name, description, fidelity")
+    for key in head:
+        if key not in ("name", "description", "fidelity"):
+            _fail(f"scene.scene.{key}", "unknown key (expected name, description, fidelity)")
+    name = _coerce("scene.scene.name", str, head.get("name", ""))
+    if not name or not all(c.isalnum() or c in "-_" for c in name):
+        _fail("scene.scene.name", f"'{name}' must be a non-empty identifier of letters, digits, - and _")
+
+    geo = dict(data.get("geometry") or {})
+    bname = _coerce("scene.geometry.builder", str, geo.pop("builder", ""))
+    try:
+        b = geometry_builder(bname)
+    except ValueError as exc:
+        raise SceneError(str(exc)) from None
+    sig = inspect.signature(b.build)
+    for key, val in geo.items():
+        if key not in sig.parameters:
+            _fail(f"scene.geometry.{key}", f"unknown key for builder '{bname}' (expected {', '.join(sig.parameters)})")
+        default = sig.parameters[key].default
+        if isinstance(default, float):
+            geo[key] = _coerce(f"scene.geometry.{key}", float, val)
+    try:
+        b.validate(**geo)
+    except ValueError as exc:
+        raise SceneError(f"scene.{exc}") from None
+
+    mats_raw = data.get("materials")
+    if not isinstance(mats_raw, dict) or not mats_raw:
+        _fail("scene.materials", "needs one [materials.<region>] table per tagged volume")
+    materials = {k: _material(f"scene.materials.{k}", v) for k, v in mats_raw.items()}
+
+    pressures = tuple(_build(f"scene.pressure[{i}]", PressureSpec, p) for i, p in enumerate(data.get("pressure", [])))
+    for i, p in enumerate(pressures):
+        where = f"scene.pressure[{i}]"
+        if p.unit not in PRESSURE_UNITS_TO_MPA:
+            _fail(f"{where}.unit", f"'{p.unit}' is not one of {', '.join(PRESSURE_UNITS_TO_MPA)}")
+        if len(p.path) < 2:
+            _fail(f"{where}.path", "needs at least two [t, pressure] points")
+        ts = [t for t, _ in p.path]
+        if ts[0] != 0.0 or any(t1 < t0 for t0, t1 in zip(ts, ts[1:])) or ts[-1] <= 0:
+            _fail(f"{where}.path", f"times {ts} must start at 0 and not decrease")
+        if not p.surfaces:
+            _fail(f"{where}.surfaces", "is empty")
+    bcs = tuple(_build(f"scene.bc[{i}]", BCSpec, b_) for i, b_ in enumerate(data.get("bc", [])))
+    for i, bc in enumerate(bcs):
+        for c in bc.fix:
+            if c not in COMPONENTS:
+                _fail(f"scene.bc[{i}].fix", f"'{c}' is not one of x, y, z")
+    fids_raw = data.get("fidelity")
+    if not isinstance(fids_raw, dict) or not fids_raw:
+        _fail("scene.fidelity", "needs at least one [fidelity.<name>] table")
+    fidelities = {k: _build(f"scene.fidelity.{k}", Fidelity, v) for k, v in fids_raw.items()}
+    for k, f in fidelities.items():
+        f.check(f"scene.fidelity.{k}")
+    default_fid = _coerce("scene.scene.fidelity", str, head.get("fidelity", next(iter(fidelities))))
+    if default_fid not in fidelities:
+        _fail("scene.scene.fidelity", f"'{default_fid}' is not a defined fidelity ({', '.join(fidelities)})")
+    solver = _build("scene.solver", SolverSpec, data.get("solver", {}))
+    if solver.linear not in ("mumps", "gamg"):
+        _fail("scene.solver.linear", f"'{solver.linear}' must be 'mumps' or 'gamg'")
+    if solver.line_search not in ("basic", "bt", "cp", "l2"):
+        _fail("scene.solver.line_search", f"'{solver.line_search}' must be one of basic, bt, cp, l2")
+    qois = tuple(_build(f"scene.qoi[{i}]", QoISpec, q) for i, q in enumerate(data.get("qoi", [])))
+    gravity = None
+    if "gravity" in data:
+        g = data["gravity"]
+        if not isinstance(g, dict) or set(g) != {"g_m_s2"}:
+            _fail("scene.gravity", "must be a table with the single key g_m_s2 = [gx, gy, gz]")
+        gravity = _coerce("scene.gravity.g_m_s2", tuple[float, float, float], g["g_m_s2"])
+    reference = _build("scene.reference", ReferenceSpec, data["reference"]) if "reference" in data else None
+    stop = _build("scene.stop", StopSpec, data["stop"]) if "stop" in data else None
+    qnames = {q.name for q in qois}
+    for where, q in (("scene.reference.qoi", reference), ("scene.stop.qoi", stop)):
+        if q is not None and q.qoi not in qnames:
+            _fail(where, f"'{q.qoi}' is not a declared [[qoi]] ({', '.join(sorted(qnames)) or 'none'})")
+    return Scene(
+        name=name,
+        description=_coerce("scene.scene.description", str, head.get("description", "")),
+        default_fidelity=default_fid,
+        geometry_builder=bname,
+        geometry=geo,
+        materials=materials,
+        pressures=pressures,
+        bcs=bcs,
+        fidelities=fidelities,
+        solver=solver,
+        qois=qois,
+        gravity_m_s2=gravity,
+        reference=reference,
+        stop=stop,
+        source=source,
+        path=path,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Resolved materials
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ResolvedMaterial:
+    iso: IsoLaw
+    vol: Volumetric
+    fibers: tuple[tuple[Fiber, FiberSpec], ...]
+    density_kg_m3: float
+    stability: StabilityReport
+
+
+def resolve_material(region: str, spec: MaterialSpec) -> ResolvedMaterial:
+    """Turn a material table into laws; apply the scene's policy on Drucker instability."""
+    where = f"scene.materials.{region}"
+    try:
+        if spec.preset:
+            iso = law_from_preset(spec.preset)
+            density = spec.density_kg_m3 or float(preset(spec.preset).get("density_kg_m3", 0.0))
+        else:
+            iso = make_law(spec.law, spec.params)
+            density = spec.density_kg_m3
+        kappa = spec.kappa_MPa if spec.kappa_MPa > 0 else spec.kappa_over_mu * iso.mu0
+        vol = Volumetric(kappa_MPa=kappa)
+        fibers = tuple((Fiber(E_MPa=f.E_MPa), f) for f in spec.fibers)
+    except MaterialError as exc:
+        raise SceneError(f"{where}: {exc}") from None
+    report = drucker_check(iso)
+    if not report.stable and spec.on_unstable == "refuse":
+        raise SceneError(f"{where}: law is not Drucker-stable ({report.summary()}); on_unstable = 'refuse'")
+    return ResolvedMaterial(iso=iso, vol=vol, fibers=fibers, density_kg_m3=density, stability=report)

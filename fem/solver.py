@@ -1,0 +1,342 @@
+"""One quasi-static nonlinear solver for every scene.
+
+``NewtonSolver`` wraps PETSc SNES (Newton with a backtracking line search) around the
+residual and tangent forms of a problem.  ``ramp`` drives a load parameter t from
+t_start to t_end with adaptive steps: it grows the step after easy solves, halves it
+after a failed one (no convergence, non-finite residual, det F <= 0 at a quadrature
+point), rebuilds the solver after a failure, and stops below dt_min with a report of the
+last converged load.  Unconverged states are never handed to the callbacks.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import basix
+import numpy as np
+import ufl
+from dolfinx import fem
+from dolfinx.fem import petsc as fpetsc
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from .scene import SolverSpec
+
+_SOLVER_COUNT = [0]
+
+
+def base_petsc_options(spec: SolverSpec) -> dict[str, Any]:
+    """The deliberate defaults; the scene's [solver.petsc] table overrides any of them."""
+    opts: dict[str, Any] = {
+        "snes_type": "newtonls",
+        # Full Newton steps by default ("basic"): on nearly incompressible solids a merit
+        # function ||R|| rejects good steps (the volumetric residual of a linearized step is
+        # O(kappa eps^2)), and measured on the tube, bt needed 17 iterations where basic
+        # needed 4.  Inverted trial iterates are removed before any line search by the
+        # domain pre-check of NewtonSolver (step halving until det F > 0 everywhere).
+        "snes_linesearch_type": spec.line_search,
+        "snes_linesearch_maxstep": 1e8,
+        "snes_rtol": spec.rtol,
+        "snes_atol": spec.atol,
+        # Convergence is judged on the residual only: a small update with a large residual
+        # (a stalled line search) must not count as converged.
+        "snes_stol": 0.0,
+        "snes_max_it": spec.max_it,
+        # Follower loads and extrapolated predictors can raise ||R|| in the first iterations.
+        "snes_divergence_tolerance": -1,
+        "snes_max_fail": 0,
+    }
+    if spec.linear == "mumps":
+        opts.update({"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
+                     # Extra MUMPS workspace (percent): large 3D P2 factors overflow the default estimate.
+                     "mat_mumps_icntl_14": 80})
+    else:
+        # The follower-pressure tangent is not symmetric: GMRES, not CG.  GAMG uses the
+        # rigid-body near-nullspace attached to the matrix.
+        opts.update({"ksp_type": "gmres", "ksp_rtol": 1e-10, "ksp_max_it": 500, "pc_type": "gamg",
+                     "pc_gamg_type": "agg", "mg_levels_ksp_type": "chebyshev", "mg_levels_pc_type": "jacobi"})
+    opts.update(spec.petsc)
+    return opts
+
+
+def rigid_body_modes(V: fem.FunctionSpace) -> PETSc.NullSpace:
+    """Six rigid-body modes of a 3D vector space, orthonormalized, for GAMG."""
+    x = V.tabulate_dof_coordinates()
+    bs = V.dofmap.index_map_bs
+    n = V.dofmap.index_map.size_local
+    vecs = [fpetsc.create_vector(fem.form(ufl.inner(ufl.TestFunction(V), ufl.as_vector((0, 0, 0))) * ufl.dx))
+            for _ in range(6)]
+    arrays = [v.array for v in vecs]
+    for c in range(3):
+        arrays[c][c::bs] = 1.0
+    xx = x[:n]
+    arrays[3][0::bs], arrays[3][1::bs] = -xx[:, 1], xx[:, 0]
+    arrays[4][1::bs], arrays[4][2::bs] = -xx[:, 2], xx[:, 1]
+    arrays[5][0::bs], arrays[5][2::bs] = xx[:, 2], -xx[:, 0]
+    for v, a in zip(vecs, arrays):
+        v.setArray(a)
+    from dolfinx import la
+
+    la.orthonormalize(vecs)
+    return PETSc.NullSpace().create(vectors=vecs, comm=V.mesh.comm)
+
+
+@dataclass
+class NewtonResult:
+    converged: bool
+    iterations: int
+    residual_norm: float
+    reason: str
+    linear_iterations: int = 0
+    assemble_s: float = 0.0
+    solve_s: float = 0.0
+
+
+class NewtonSolver:
+    """SNES on the forms (R, dR/du) of u with homogeneous or fixed Dirichlet conditions."""
+
+    def __init__(self, R: ufl.Form, dR: ufl.Form, u: fem.Function, bcs: list, spec: SolverSpec,
+                 jit_params: dict | None = None, min_jacobian: Callable[[fem.Function], float] | None = None,
+                 ) -> None:
+        self.u, self.bcs, self.spec = u, bcs, spec
+        self.min_jacobian = min_jacobian
+        self.cuts = 0
+        self.comm = u.function_space.mesh.comm
+        self.R = fem.form(R, jit_params=jit_params or {})
+        self.dR = fem.form(dR, jit_params=jit_params or {})
+        self.A = fpetsc.create_matrix(self.dR)
+        self.b = fpetsc.create_vector(self.R)
+        self.x = self.u.vector.copy()
+        if spec.linear == "gamg":
+            self.A.setNearNullSpace(rigid_body_modes(u.function_space))
+        self.timers = {"assemble_s": 0.0}
+        self.snes: PETSc.SNES | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """A fresh SNES/KSP: after a failed step the factorization may hold garbage."""
+        if self.snes is not None:
+            self.snes.destroy()
+        _SOLVER_COUNT[0] += 1
+        # An explicit prefix: without one, options set for "the" solver are silently ignored.
+        prefix = f"spa{_SOLVER_COUNT[0]}_"
+        opts = PETSc.Options()
+        for k, v in base_petsc_options(self.spec).items():
+            opts[prefix + k] = v
+        snes = PETSc.SNES().create(self.comm)
+        snes.setOptionsPrefix(prefix)
+        snes.setFunction(self._residual, self.b)
+        snes.setJacobian(self._jacobian, self.A)
+        if self.min_jacobian is not None:
+            snes.setLineSearchPreCheck(self._domain_precheck)
+        snes.setFromOptions()
+        snes.getKSP().setFromOptions()
+        self.snes = snes
+        self.prefix = prefix
+
+    def options(self) -> dict[str, Any]:
+        return base_petsc_options(self.spec)
+
+    def _domain_precheck(self, x: PETSc.Vec, y: PETSc.Vec) -> bool:
+        """Halve the Newton update y (x_new = x - y) until det F > 0 at every quadrature point.
+
+        Evaluating det F is several times cheaper than assembling a residual, and it keeps
+        NaNs out of the residual and out of the next factorization altogether.
+        """
+        changed = False
+        for _ in range(30):
+            x.copy(self.u.vector)
+            self.u.vector.axpy(-1.0, y)
+            self.u.x.scatter_forward()
+            if self.min_jacobian(self.u) > 0.0:
+                break
+            y.scale(0.5)
+            self.cuts += 1
+            changed = True
+        self._sync(x)
+        return changed
+
+    def _sync(self, x: PETSc.Vec) -> None:
+        x.copy(self.u.vector)
+        self.u.x.scatter_forward()
+
+    def _residual(self, snes: PETSc.SNES, x: PETSc.Vec, b: PETSc.Vec) -> None:
+        t0 = time.perf_counter()
+        self._sync(x)
+        with b.localForm() as bl:
+            bl.set(0.0)
+        fpetsc.assemble_vector(b, self.R)
+        fpetsc.apply_lifting(b, [self.dR], bcs=[self.bcs], x0=[x], scale=-1.0)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        fpetsc.set_bc(b, self.bcs, x, -1.0)
+        self.timers["assemble_s"] += time.perf_counter() - t0
+
+    def _jacobian(self, snes: PETSc.SNES, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat) -> None:
+        t0 = time.perf_counter()
+        self._sync(x)
+        A.zeroEntries()
+        fpetsc.assemble_matrix(A, self.dR, self.bcs)
+        A.assemble()
+        self.timers["assemble_s"] += time.perf_counter() - t0
+
+    def residual_norm(self) -> float:
+        """||R(u)|| at the current u (inf if not finite)."""
+        self.u.vector.copy(self.x)
+        self._residual(self.snes, self.x, self.b)
+        n = self.b.norm()
+        return n if math.isfinite(n) else math.inf
+
+    def solve(self) -> NewtonResult:
+        assert self.snes is not None
+        self.timers["assemble_s"] = 0.0
+        if not math.isfinite(self.residual_norm()):
+            return NewtonResult(False, 0, math.inf, "non-finite residual at the initial guess")
+        self.u.vector.copy(self.x)
+        t0 = time.perf_counter()
+        try:
+            self.snes.solve(None, self.x)
+        except PETSc.Error as exc:  # a factorization error (e.g. a singular pivot)
+            self.reset()
+            return NewtonResult(False, self.snes.getIterationNumber(), math.inf, f"PETSc error {exc.ierr}")
+        wall = time.perf_counter() - t0
+        reason = self.snes.getConvergedReason()
+        its = self.snes.getIterationNumber()
+        fnorm = self.snes.getFunctionNorm()
+        self._sync(self.x)
+        ok = reason > 0 and math.isfinite(fnorm)
+        return NewtonResult(ok, its, fnorm if math.isfinite(fnorm) else math.inf, _reason(reason),
+                            self.snes.getLinearSolveIterations(), self.timers["assemble_s"],
+                            wall - self.timers["assemble_s"])
+
+
+def _reason(code: int) -> str:
+    names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
+    return names.get(code, str(code)).lower()
+
+
+class MinDetF:
+    """Smallest det F = det(I + grad u) over the quadrature points of every cell (all ranks),
+    compiled once for a given u."""
+
+    def __init__(self, u: fem.Function, degree: int) -> None:
+        mesh = u.function_space.mesh
+        pts, _ = basix.make_quadrature(basix.CellType.tetrahedron, degree)
+        self.expr = fem.Expression(ufl.det(ufl.Identity(3) + ufl.grad(u)), pts)
+        self.cells = np.arange(mesh.topology.index_map(3).size_local, dtype=np.int32)
+        self.comm = mesh.comm
+
+    def __call__(self, u: fem.Function | None = None) -> float:
+        vals = self.expr.eval(self.cells)
+        local = float(np.min(vals)) if vals.size else math.inf
+        return self.comm.allreduce(local, op=MPI.MIN)
+
+
+@dataclass
+class StepRecord:
+    step: int
+    t: float
+    dt: float
+    newton_iterations: int
+    residual_norm: float
+    wall_s: float
+    assemble_s: float
+    solve_s: float
+    values: dict[str, float] = field(default_factory=dict)
+    min_detF: float = 1.0
+
+
+@dataclass
+class RampResult:
+    steps: list[StepRecord]
+    completed: bool
+    stopped_early: bool
+    message: str
+    t_reached: float
+    failed_attempts: int
+    total_newton_iterations: int
+
+
+def ramp(
+    solver: NewtonSolver,
+    set_load: Callable[[float], None],
+    t_start: float,
+    t_end: float,
+    dt_initial: float,
+    dt_min: float,
+    dt_max: float,
+    on_converged: Callable[[float], dict[str, float]] = lambda t: {},
+    should_stop: Callable[[dict[str, float]], str | None] = lambda v: None,
+    progress: Callable[[str], None] | None = None,
+    min_jacobian: Callable[[], float] | None = None,
+    easy_iterations: int = 5,
+    breakpoints: tuple[float, ...] = (),
+) -> RampResult:
+    """Advance the load parameter from t_start to t_end (see module docstring).
+
+    ``breakpoints`` are load parameters the ramp lands on exactly (kinks of a load path).
+    A linear extrapolation of the last two converged states is the Newton initial guess.
+    """
+    u = solver.u
+    u_n = u.vector.copy()
+    u_nm1 = u.vector.copy()
+    t, t_prev, dt = t_start, None, dt_initial
+    span = t_end - t_start
+    steps: list[StepRecord] = []
+    fails = 0
+    total_its = 0
+    stops = sorted(b for b in breakpoints if t_start < b < t_end)
+    while t < t_end - 1e-12 * span:
+        t_new = min(t + dt * span, t_end)
+        for b in stops:
+            if t < b < t_new - 1e-12 * span:
+                t_new = b
+        t0 = time.perf_counter()
+        set_load(t_new)
+        if t_prev is not None:
+            # Secant predictor u_n + (dt/dt_prev)(u_n - u_{n-1}).
+            w = (t_new - t) / (t - t_prev)
+            u_n.copy(u.vector)
+            u.vector.axpy(w, u_n - u_nm1)
+            u.x.scatter_forward()
+            if not math.isfinite(solver.residual_norm()):
+                u_n.copy(u.vector)
+                u.x.scatter_forward()
+        res = solver.solve()
+        total_its += res.iterations
+        jmin = (min_jacobian() if min_jacobian else 1.0) if res.converged else -math.inf
+        if res.converged and jmin > 0.0:
+            values = on_converged(t_new)
+            rec = StepRecord(len(steps) + 1, t_new, t_new - t, res.iterations, res.residual_norm,
+                             time.perf_counter() - t0, res.assemble_s, res.solve_s, values, jmin)
+            steps.append(rec)
+            if progress:
+                shown = ", ".join(f"{k}={v:.6g}" for k, v in values.items())
+                progress(f"step {rec.step:3d}  t={t_new:.4g}  dt={rec.dt:.3g}  newton={res.iterations:2d}  "
+                         f"|R|={res.residual_norm:.2e}  {rec.wall_s:.2f}s  {shown}")
+            u_n.copy(u_nm1)
+            u.vector.copy(u_n)
+            t_prev, t = t, t_new
+            if res.iterations <= easy_iterations:
+                dt = min(dt * 1.5, dt_max)
+            reason = should_stop(values)
+            if reason:
+                return RampResult(steps, True, True, reason, t, fails, total_its)
+            continue
+        fails += 1
+        why = res.reason if not res.converged else f"det F = {jmin:.3g} <= 0 at a quadrature point"
+        if progress:
+            progress(f"  step to t={t_new:.4g} failed ({why}, {res.iterations} its); halving dt")
+        u_n.copy(u.vector)
+        u.x.scatter_forward()
+        set_load(t)
+        solver.reset()
+        dt *= 0.5
+        if dt < dt_min:
+            msg = (f"no convergence: the step from t={t:.6g} to t={t_new:.6g} failed ({why}) with dt below "
+                   f"dt_min={dt_min:g}; last converged t={t:.6g}")
+            return RampResult(steps, False, False, msg, t, fails, total_its)
+    return RampResult(steps, True, False, "completed", t, fails, total_its)

@@ -1,0 +1,7 @@
+"""Gmsh builders.  Importing the package registers every builder."""
+
+from . import tube  # noqa: F401  (registers "tube" and "sphere")
+from .errors import GeometryError
+from .gmsh_io import BUILDERS, Tags, builder, create_mesh, write_mesh
+
+__all__ = ["BUILDERS", "GeometryError", "Tags", "builder", "create_mesh", "write_mesh"]

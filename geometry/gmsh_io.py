@@ -1,0 +1,186 @@
+"""Run a Gmsh builder on rank 0 and hand the tagged mesh to dolfinx (or to a file).
+
+A builder is a pair of pure functions of keyword-only dimensions (mm):
+``validate(**dims)`` raises GeometryError for dimensions that cannot make the solid and
+runs on every rank, ``build(**dims)`` makes the OCC model of the current Gmsh model and
+returns the names of its physical groups.  Only rank 0 ever touches Gmsh.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mpi4py import MPI
+
+from .errors import GeometryError
+
+
+@dataclass(frozen=True)
+class Tags:
+    """Physical-group names -> integer tags of the volumes and of the boundary facets."""
+
+    cells: dict[str, int]
+    facets: dict[str, int]
+
+
+@dataclass(frozen=True)
+class Builder:
+    name: str
+    validate: Callable[..., None]
+    build: Callable[..., Tags]
+    doc: str = ""
+
+
+BUILDERS: dict[str, Builder] = {}
+
+
+def register(name: str, validate: Callable[..., None], build: Callable[..., Tags]) -> Builder:
+    b = Builder(name, validate, build, (build.__doc__ or "").strip())
+    BUILDERS[name] = b
+    return b
+
+
+def builder(name: str) -> Builder:
+    try:
+        return BUILDERS[name]
+    except KeyError:
+        known = ", ".join(sorted(BUILDERS))
+        raise GeometryError(f"geometry.builder: unknown builder '{name}' (known: {known})") from None
+
+
+@contextlib.contextmanager
+def gmsh_session(name: str) -> Iterator[Any]:
+    import gmsh
+
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add(name)
+        yield gmsh
+    finally:
+        gmsh.finalize()
+
+
+def mesh_options(gmsh: Any, mesh_size_mm: float, order: int) -> None:
+    """Uniform target size; a second-order mesh places mid-edge nodes on the CAD surfaces,
+    so curved walls (tube, sphere, fillets) are represented to O(h^3)."""
+    gmsh.option.setNumber("Mesh.CharacteristicLengthMin", 0.5 * mesh_size_mm)
+    gmsh.option.setNumber("Mesh.CharacteristicLengthMax", mesh_size_mm)
+    gmsh.option.setNumber("Mesh.Algorithm3D", 1)  # Delaunay: robust on thin layers
+    gmsh.option.setNumber("Mesh.ElementOrder", order)
+    gmsh.option.setNumber("Mesh.SecondOrderLinear", 0)
+
+
+def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int, gmsh: Any) -> Tags:
+    tags = b.build(**dims)
+    mesh_options(gmsh, mesh_size_mm, order)
+    gmsh.model.mesh.generate(3)
+    if order > 1:
+        gmsh.model.mesh.setOrder(order)
+    return tags
+
+
+def _check_tags(tags: Tags, gmsh: Any) -> None:
+    """Every named group must exist and own elements: a missing tag is a builder bug."""
+    for dim, group in ((3, tags.cells), (2, tags.facets)):
+        for name, tag in group.items():
+            ents = gmsh.model.getEntitiesForPhysicalGroup(dim, tag)
+            if len(ents) == 0:
+                raise GeometryError(f"geometry: physical group '{name}' is empty")
+
+
+def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, comm: MPI.Comm = MPI.COMM_WORLD):
+    """Mesh builder ``name`` on rank 0 and distribute it: (mesh, cell_tags, facet_tags, Tags)."""
+    from dolfinx.io import gmshio
+
+    b = builder(name)
+    b.validate(**dims)
+    if mesh_size_mm <= 0:
+        raise GeometryError(f"fidelity.mesh_size_mm = {mesh_size_mm} must be positive")
+    tags: Tags | None = None
+    error: str | None = None
+    if comm.rank == 0:
+        with gmsh_session(name) as gmsh:
+            try:
+                tags = _generate(b, dims, mesh_size_mm, order, gmsh)
+                _check_tags(tags, gmsh)
+            except GeometryError as exc:
+                error = str(exc)
+            except Exception as exc:  # Gmsh raises plain Exceptions on CAD failures
+                error = f"geometry '{name}': Gmsh failed ({exc})"
+            error = comm.bcast(error, root=0)
+            if error is None:
+                mesh, ct, ft = gmshio.model_to_mesh(gmsh.model, comm, 0, gdim=3)
+    else:
+        error = comm.bcast(None, root=0)
+        if error is None:
+            mesh, ct, ft = gmshio.model_to_mesh(None, comm, 0, gdim=3)
+    if error is not None:
+        raise GeometryError(error)
+    tags = comm.bcast(tags, root=0)
+    return mesh, ct, ft, tags
+
+
+def write_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, path: Path, fmt: str) -> Tags:
+    """Write the builder's mesh with its region and facet tags: msh (Gmsh), vtu or inp via meshio."""
+    b = builder(name)
+    b.validate(**dims)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with gmsh_session(name) as gmsh:
+        tags = _generate(b, dims, mesh_size_mm, order, gmsh)
+        _check_tags(tags, gmsh)
+        msh = path.with_suffix(".msh")
+        gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
+        gmsh.write(str(msh))
+    if fmt == "msh":
+        return tags
+    import meshio
+
+    m = meshio.read(msh)
+    msh.unlink()
+    if fmt == "inp":
+        write_inp(m, tags, path)
+    else:
+        meshio.write(str(path), m, file_format="vtu")
+    return tags
+
+
+def write_inp(m: Any, tags: Tags, path: Path) -> None:
+    """Abaqus/CalculiX deck: solid elements only (C3D4 / C3D10), one ELSET per volume and
+    one NSET per tagged surface (for boundary conditions and pressure loads).
+
+    meshio stores tetra10 in VTK node order, edges (01, 12, 20, 03, 13, 23), which is the
+    C3D10 order, so connectivity is written as is.  (meshio's own Abaqus writer would also
+    emit the boundary triangles as plane-strain CPE6 elements, which a 3D deck must not have.)
+    """
+    import numpy as np
+
+    phys = m.cell_data.get("gmsh:physical")
+    lines = ["*HEADING", f"{path.stem}: written by geometry.write_inp (units mm)", "*NODE"]
+    lines += [f"{i + 1}, {x:.12g}, {y:.12g}, {z:.12g}" for i, (x, y, z) in enumerate(m.points)]
+    next_id = 1
+    for block, ids in zip(m.cells, phys):
+        if block.type not in ("tetra", "tetra10"):
+            continue
+        etype = {"tetra": "C3D4", "tetra10": "C3D10"}[block.type]
+        for name, tag in tags.cells.items():
+            sel = block.data[np.asarray(ids) == tag]
+            if len(sel) == 0:
+                continue
+            lines.append(f"*ELEMENT, TYPE={etype}, ELSET={name}")
+            for conn in sel:
+                lines.append(f"{next_id}, " + ", ".join(str(n + 1) for n in conn))
+                next_id += 1
+    for name, tag in tags.facets.items():
+        nodes = set()
+        for block, ids in zip(m.cells, phys):
+            if block.type.startswith("triangle"):
+                nodes.update(int(n) + 1 for n in block.data[np.asarray(ids) == tag].ravel())
+        lines.append(f"*NSET, NSET={name}")
+        srt = sorted(nodes)
+        lines += [", ".join(str(n) for n in srt[i:i + 16]) for i in range(0, len(srt), 16)]
+    path.write_text("\n".join(lines) + "\n")

@@ -1,0 +1,231 @@
+"""Hyperelastic laws as small validated dataclasses.
+
+Units inside the simulator: mm, N, MPa (N/mm^2).  Every law exposes
+
+* ``psi_iso(I1bar)``: the isochoric strain energy density as a UFL expression (MPa),
+* ``dpsi_np(x)``: dW/dI1bar as a NumPy function of x = I1bar - 3, used by the
+  stability check, the fitting tools and the closed-form tests (never by the FEM).
+
+Stresses and tangents are never written by hand: the FEM differentiates the total
+energy with ``ufl.diff`` / ``ufl.derivative`` (see ``fem.kinematics``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import ufl
+
+from .errors import MaterialError
+
+
+def _check_range(law: str, name: str, value: float, lo: float | None, hi: float | None, unit: str) -> None:
+    """Reject a parameter outside [lo, hi] with a one-line message naming it."""
+    if not math.isfinite(value):
+        raise MaterialError(f"{law}.{name} = {value} is not a finite number ({unit})")
+    if lo is not None and value < lo:
+        raise MaterialError(f"{law}.{name} = {value} {unit} is below its minimum {lo} {unit}")
+    if hi is not None and value > hi:
+        raise MaterialError(f"{law}.{name} = {value} {unit} is above its maximum {hi} {unit}")
+
+
+# --------------------------------------------------------------------------------------
+# Isochoric laws W(I1bar)
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class NeoHookean:
+    """W = mu/2 (I1bar - 3).  Small-strain shear modulus mu."""
+
+    mu_MPa: float
+
+    def __post_init__(self) -> None:
+        _check_range("neo_hookean", "mu_MPa", self.mu_MPa, 1e-9, 1e4, "MPa")
+
+    @property
+    def mu0(self) -> float:
+        return self.mu_MPa
+
+    def psi_iso(self, I1bar):
+        return 0.5 * self.mu_MPa * (I1bar - 3)
+
+    def dpsi_np(self, x: np.ndarray) -> np.ndarray:
+        return np.full_like(np.asarray(x, dtype=float), 0.5 * self.mu_MPa)
+
+
+@dataclass(frozen=True)
+class Yeoh:
+    """Yeoh law of order N: W = sum_i C_i (I1bar - 3)^i, i = 1..N.
+
+    Bakeri et al. (Appl. Sci. 2023) print the Yeoh energy with I2 and I3 terms; the Yeoh
+    model is by definition a function of the first invariant only, so the standard
+    I1bar-only form is implemented here, with the compressibility in a separate
+    volumetric energy.  C_i may be negative (the A10 preset); only C1 > 0 is required,
+    so that the reference state has a positive shear modulus mu = 2 C1.
+    """
+
+    C_MPa: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.C_MPa) < 1 or len(self.C_MPa) > 6:
+            raise MaterialError(f"yeoh.C_MPa must have 1 to 6 coefficients, got {len(self.C_MPa)}")
+        for i, c in enumerate(self.C_MPa, start=1):
+            _check_range("yeoh", f"C{i}", c, -1e4, 1e4, "MPa")
+        _check_range("yeoh", "C1", self.C_MPa[0], 1e-9, None, "MPa")
+
+    @property
+    def mu0(self) -> float:
+        return 2.0 * self.C_MPa[0]
+
+    def psi_iso(self, I1bar):
+        x = I1bar - 3
+        return sum(c * x ** i for i, c in enumerate(self.C_MPa, start=1))
+
+    def dpsi_np(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return sum(i * c * x ** (i - 1) for i, c in enumerate(self.C_MPa, start=1))
+
+
+def _uniaxial_x(eps: np.ndarray) -> np.ndarray:
+    """I1 - 3 of incompressible uniaxial stretch lam = 1 + eps."""
+    lam = 1.0 + eps
+    return lam ** 2 + 2.0 / lam - 3.0
+
+
+@dataclass(frozen=True)
+class PowerLaw:
+    """The power-law silicone model of fiber-reinforced actuator papers, as an energy.
+
+    The uniaxial law is nominal stress sigma = a eps^b + c eps^d (kPa, engineering strain,
+    0 < b < 1 < d).  Its slope is infinite at eps = 0, so the b-term is regularized as
+        a eps (eps^2 + eps_reg^2)^((b-1)/2),
+    which equals a eps^b for eps >> eps_reg and has the finite slope a eps_reg^(b-1) at 0.
+
+    The isotropic energy W(I1bar) is built from its derivative: for an incompressible
+    uniaxial stretch, sigma = 2 (lam - lam^-2) W'(I1).  W'(x), x = I1bar - 3, is expanded in
+        (x + delta)^q,  q in {(b-1)/2, 0, 1/2, 1, 3/2, 2},  delta = 3 eps_reg^2,
+    whose first member carries the small-strain behaviour x^((b-1)/2) ~ eps^(b-1) of the
+    b-term, and the coefficients are fitted by linear least squares to the regularized
+    law over eps in [0, eps_fit_max] (relative error).  W itself is the exact antiderivative
+    of that series, so the energy is smooth at the reference state (delta > 0) and every
+    stress and tangent comes from differentiating it.  ``fit_error`` records the maximum
+    relative error of the energy's uniaxial response against the raw law for
+    eps in [5 eps_reg, eps_fit_max]; construction fails if it exceeds 1 %.
+    """
+
+    a_kPa: float
+    b: float
+    c_kPa: float
+    d: float
+    eps_reg: float = 0.01
+    eps_fit_max: float = 1.5
+    coeffs: tuple[float, ...] = field(init=False, repr=False)
+    exponents: tuple[float, ...] = field(init=False, repr=False)
+    fit_error: float = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        _check_range("power_law", "a_kPa", self.a_kPa, 1e-6, 1e6, "kPa")
+        _check_range("power_law", "c_kPa", self.c_kPa, 0.0, 1e6, "kPa")
+        _check_range("power_law", "b", self.b, 1e-3, 0.999, "-")
+        _check_range("power_law", "d", self.d, 1.001, 10.0, "-")
+        _check_range("power_law", "eps_reg", self.eps_reg, 1e-4, 0.05, "-")
+        _check_range("power_law", "eps_fit_max", self.eps_fit_max, 0.2, 5.0, "-")
+        qs = ((self.b - 1.0) / 2.0, 0.0, 0.5, 1.0, 1.5, 2.0)
+        eps = np.linspace(1e-4, self.eps_fit_max, 3000)
+        lam = 1.0 + eps
+        x = _uniaxial_x(eps)
+        target = self.regularized_stress(eps)
+        basis = 2.0 * (lam - lam ** -2)[:, None] * np.stack([(x + self.delta) ** q for q in qs], axis=1)
+        weight = 1.0 / target
+        coef, *_ = np.linalg.lstsq(basis * weight[:, None], target * weight, rcond=None)
+        object.__setattr__(self, "coeffs", tuple(float(v) for v in coef))
+        object.__setattr__(self, "exponents", qs)
+        check = eps >= 5 * self.eps_reg
+        raw = self.raw_stress(eps[check])
+        err = float(np.max(np.abs(basis[check] @ coef - raw) / raw))
+        object.__setattr__(self, "fit_error", err)
+        if err > 0.01:
+            raise MaterialError(
+                f"power_law: no I1-energy reproduces a={self.a_kPa} kPa, b={self.b}, c={self.c_kPa} kPa, "
+                f"d={self.d} within 1 % (got {100 * err:.2f} %) over eps in [{5 * self.eps_reg}, {self.eps_fit_max}]"
+            )
+
+    @property
+    def delta(self) -> float:
+        return 3.0 * self.eps_reg ** 2
+
+    def raw_stress(self, eps: np.ndarray) -> np.ndarray:
+        """The published relation, nominal stress in MPa."""
+        eps = np.asarray(eps, dtype=float)
+        return 1e-3 * (self.a_kPa * eps ** self.b + self.c_kPa * eps ** self.d)
+
+    def regularized_stress(self, eps: np.ndarray) -> np.ndarray:
+        eps = np.asarray(eps, dtype=float)
+        soft = eps * (eps ** 2 + self.eps_reg ** 2) ** ((self.b - 1.0) / 2.0)
+        return 1e-3 * (self.a_kPa * soft + self.c_kPa * eps ** self.d)
+
+    @property
+    def mu0(self) -> float:
+        return 2.0 * float(self.dpsi_np(np.array(0.0)))
+
+    def psi_iso(self, I1bar):
+        x = I1bar - 3
+        d = self.delta
+        return sum(
+            c * ((x + d) ** (q + 1) - d ** (q + 1)) / (q + 1) for c, q in zip(self.coeffs, self.exponents)
+        )
+
+    def dpsi_np(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return sum(c * (x + self.delta) ** q for c, q in zip(self.coeffs, self.exponents))
+
+
+# --------------------------------------------------------------------------------------
+# Volumetric energy and fibers
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Volumetric:
+    """U(J) = kappa/4 (J^2 - 1 - 2 ln J).
+
+    Convex in J for J > 0 (U'' = kappa/2 (1 + 1/J^2) > 0), grows without bound as J -> 0,
+    and U'' = kappa at J = 1, so kappa is the small-strain bulk modulus.
+    """
+
+    kappa_MPa: float
+
+    def __post_init__(self) -> None:
+        _check_range("volumetric", "kappa_MPa", self.kappa_MPa, 1e-9, 1e7, "MPa")
+
+    def psi_vol(self, J):
+        return 0.25 * self.kappa_MPa * (J ** 2 - 1 - 2 * ufl.ln(J))
+
+    def dU_np(self, J: np.ndarray) -> np.ndarray:
+        J = np.asarray(J, dtype=float)
+        return 0.5 * self.kappa_MPa * (J - 1.0 / J)
+
+
+@dataclass(frozen=True)
+class Fiber:
+    """Tension-only fiber family: W_f = E/8 (I4 - 1)^2 for I4 > 1, zero otherwise.
+
+    I4 = a0 . C a0 is the squared stretch along the unit reference direction a0.  The
+    small-strain stiffness along a0 is E (smeared modulus of the fiber layer: fiber
+    modulus times volume fraction).  I4 is used rather than its isochoric part: splitting
+    anisotropic terms into isochoric parts makes fibers respond to pure volume change.
+    """
+
+    E_MPa: float
+
+    def __post_init__(self) -> None:
+        _check_range("fiber", "E_MPa", self.E_MPa, 0.0, 1e6, "MPa")
+
+    def psi(self, I4):
+        return ufl.conditional(ufl.gt(I4, 1.0), self.E_MPa / 8.0 * (I4 - 1) ** 2, 0.0)
+
+    def dpsi_np(self, I4: np.ndarray) -> np.ndarray:
+        I4 = np.asarray(I4, dtype=float)
+        return np.where(I4 > 1.0, self.E_MPa / 4.0 * (I4 - 1.0), 0.0)
+
+
+IsoLaw = NeoHookean | Yeoh | PowerLaw

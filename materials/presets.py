@@ -1,0 +1,48 @@
+"""Presets (``presets.toml``) and the factory that turns a scene's material table into laws."""
+
+from __future__ import annotations
+
+import tomllib
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from .errors import MaterialError
+from .laws import IsoLaw, NeoHookean, PowerLaw, Yeoh
+
+PRESET_FILE = Path(__file__).with_name("presets.toml")
+_LAWS = {"neo_hookean": NeoHookean, "yeoh": Yeoh, "power_law": PowerLaw}
+_META = {"law", "provenance", "density_kg_m3"}
+
+
+@cache
+def presets() -> dict[str, dict[str, Any]]:
+    with PRESET_FILE.open("rb") as fh:
+        return tomllib.load(fh)
+
+
+def preset(name: str) -> dict[str, Any]:
+    try:
+        return dict(presets()[name])
+    except KeyError:
+        raise MaterialError(f"unknown material preset '{name}' (known: {', '.join(sorted(presets()))})") from None
+
+
+def make_law(law: str, params: dict[str, Any]) -> IsoLaw:
+    """Build an isochoric law from its name and parameters, checking both."""
+    try:
+        cls = _LAWS[law]
+    except KeyError:
+        raise MaterialError(f"unknown material law '{law}' (known: {', '.join(sorted(_LAWS))})") from None
+    kwargs = {k: v for k, v in params.items() if k not in _META}
+    if law == "yeoh" and "C_MPa" in kwargs:
+        kwargs["C_MPa"] = tuple(float(c) for c in kwargs["C_MPa"])
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise MaterialError(f"{law}: bad parameters {sorted(kwargs)} ({exc})") from None
+
+
+def law_from_preset(name: str) -> IsoLaw:
+    p = preset(name)
+    return make_law(p["law"], p)

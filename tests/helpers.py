@@ -1,0 +1,30 @@
+"""Small helpers to derive test variants of the shipped scenes (cases are data)."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from fem.scene import Scene, scene_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def scene_data(name: str) -> dict[str, Any]:
+    with (ROOT / "cases" / f"{name}.toml").open("rb") as fh:
+        return tomllib.load(fh)
+
+
+def variant(name: str, edit=None, **fidelity: Any) -> Scene:
+    """The scene ``name`` after ``edit(data)``, with its default fidelity's fields replaced."""
+    data = scene_data(name)
+    if edit is not None:
+        edit(data)
+    scene = scene_from_dict(data, path=f"cases/{name}.toml (variant)")
+    if fidelity:
+        key = scene.default_fidelity
+        fids = {**scene.fidelities, key: dataclasses.replace(scene.fidelities[key], **fidelity)}
+        scene = dataclasses.replace(scene, fidelities=fids)
+    return scene

@@ -1,0 +1,94 @@
+"""Inflation of a thick tube (plane strain) and a thick sphere by internal follower
+pressure, against the 1D radial solution of the same energy (fem/radial.py).
+
+Bounds (solver-core issue): inner-radius stretch within 0.5 % at fast, 0.05 % at accurate.
+"""
+
+import numpy as np
+import pytest
+
+from fem.run import run_scene
+
+from helpers import variant
+
+FAST, ACCURATE = 5e-3, 5e-4
+
+
+def run(scene, tmp_path, name="run", **kw):
+    return run_scene(scene, out=tmp_path / name, quiet=True, fields=False, render=False, **kw)
+
+
+@pytest.mark.parametrize("case", ["tube_neohooke", "tube_yeoh", "tube_fiber"])
+def test_tube_fast_within_bound(case, tmp_path):
+    s = run(variant(case), tmp_path)
+    assert s.status == "completed"
+    assert s.error_rel is not None and s.error_rel < FAST
+
+
+@pytest.mark.slow
+def test_sphere_fast_within_bound(tmp_path):
+    s = run(variant("sphere_neohooke"), tmp_path)
+    assert s.status == "completed" and s.error_rel < FAST
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["tube_neohooke", "tube_yeoh"])
+def test_tube_accurate_within_bound(case, tmp_path):
+    s = run(variant(case), tmp_path, fidelity="accurate")
+    assert s.status == "completed" and s.error_rel < ACCURATE
+
+
+@pytest.mark.slow
+def test_tube_p2_converges_at_third_order(tmp_path):
+    """P2 on a curved (quadratic) geometry: the inner-radius error falls as h^3.
+    The slice height follows h so that the elements keep their shape under refinement."""
+    errors = []
+    hs = [3.2, 1.6, 0.8]
+    for h in hs:
+        def height(d, h=h):
+            d["geometry"]["height_mm"] = h
+        scene = variant("tube_neohooke", edit=height, mesh_size_mm=h, dt_initial=0.25)
+        errors.append(run(scene, tmp_path, f"h{h}").error_rel)
+    rates = np.log(np.array(errors[:-1]) / np.array(errors[1:])) / np.log(2.0)
+    assert np.all(rates > 2.5), (errors, rates)  # expected rate 3
+
+
+def test_p1_locks_in_bending_free_inflation_too(tmp_path):
+    """P1 tets at kappa/mu = 100 are far stiffer: the fast fidelity must stay P2."""
+    p1 = run(variant("tube_neohooke", degree=1, quadrature_degree=2), tmp_path, "p1").error_rel
+    p2 = run(variant("tube_neohooke"), tmp_path, "p2").error_rel
+    assert p1 > 20 * p2
+
+
+def test_fibers_stiffen_hoop_by_the_stiffness_ratio(tmp_path):
+    """Small strain, incompressible: u_r = c/r makes the hoop energy (2 mu + E_f/2)(c/r^2)^2,
+    so circumferential fibers cut the radial expansion by 4 mu / (4 mu + E_f)."""
+    small = lambda d: d["pressure"][0].update(path=[[0.0, 0.0], [1.0, 1.0]])  # noqa: E731  1 kPa
+    with_f = run(variant("tube_fiber", edit=small), tmp_path, "f").steps[-1]["inner_radius_mm"] - 10.0
+    without = run(variant("tube_neohooke", edit=small), tmp_path, "n").steps[-1]["inner_radius_mm"] - 10.0
+    mu, E = 0.1, 3.0
+    assert with_f / without == pytest.approx(4 * mu / (4 * mu + E), rel=0.02)
+
+
+def test_fibers_do_nothing_in_compression(tmp_path):
+    """Suction shortens the hoop direction everywhere: fibered and plain tubes coincide."""
+    suck = lambda d: d["pressure"][0].update(path=[[0.0, 0.0], [1.0, -10.0]])  # noqa: E731
+    a = run(variant("tube_fiber", edit=suck), tmp_path, "f").steps
+    b = run(variant("tube_neohooke", edit=suck), tmp_path, "n").steps
+    assert a[-1]["inner_radius_mm"] < 10.0
+    for x, y in zip(a, b):
+        assert x["inner_radius_mm"] == pytest.approx(y["inner_radius_mm"], rel=1e-12, abs=0)
+
+
+def test_unconverged_ramp_is_reported_not_written_as_result(tmp_path):
+    """Past the limit pressure of the neo-Hookean tube (mu ln(B/A) ... ~69 kPa for B/A = 2)
+    no equilibrium exists: the run must stop, say where, and mark the folder incomplete."""
+    over = lambda d: d["pressure"][0].update(path=[[0.0, 0.0], [1.0, 90.0]])  # noqa: E731
+    scene = variant("tube_neohooke", edit=over, dt_min=0.01)
+    s = run(scene, tmp_path)
+    assert s.status == "incomplete"
+    assert "last converged" in s.message
+    p_last = s.steps[-1]["pressure_kPa"]
+    assert 45.0 < p_last < 70.0
+    assert (s.folder / "INCOMPLETE").exists()
+    assert all(r["newton_iterations"] < scene.solver.max_it for r in s.steps)

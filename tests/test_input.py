@@ -1,0 +1,74 @@
+"""Bad input: one line on stderr naming the field, exit code 2, no result folder."""
+
+from pathlib import Path
+
+import pytest
+
+from conftest import cli
+from helpers import scene_data
+
+GOOD = "tube_neohooke"
+
+
+def write_variant(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "scene.toml"
+    p.write_text(text)
+    return p
+
+
+def base_text() -> str:
+    return (Path(__file__).resolve().parents[1] / "cases" / f"{GOOD}.toml").read_text()
+
+
+CASES = {
+    "malformed": (lambda t: t.replace("[geometry]", "[geometry"), "malformed TOML"),
+    "unknown_key": (lambda t: t.replace("sector_deg = 90.0", "sector_deg = 90.0\nwall_colour = 3.0"),
+                    "scene.geometry.wall_colour"),
+    "non_nesting": (lambda t: t.replace("outer_radius_mm = 20.0", "outer_radius_mm = 8.0"),
+                    "outer_radius_mm = 8.0 must exceed inner_radius_mm"),
+    "negative_dimension": (lambda t: t.replace("height_mm = 2.0", "height_mm = -2.0"), "height_mm = -2.0"),
+    "negative_modulus": (lambda t: t.replace("mu_MPa = 0.1", "mu_MPa = -0.1"), "mu_MPa = -0.1"),
+    "unknown_material": (lambda t: t.replace('law = "neo_hookean"\nmu_MPa = 0.1', 'preset = "unobtainium"'),
+                         "unknown material preset 'unobtainium'"),
+    "unknown_law": (lambda t: t.replace('law = "neo_hookean"', 'law = "mooney"'), "unknown material law 'mooney'"),
+    "bad_mesh_size": (lambda t: t.replace("mesh_size_mm = 1.6", "mesh_size_mm = -1.0"),
+                      "scene.fidelity.fast.mesh_size_mm"),
+    "bad_unit": (lambda t: t.replace('unit = "kPa"', 'unit = "bar"'), "scene.pressure[0].unit"),
+    "unknown_surface": (lambda t: t.replace('surfaces = ["inner"]', 'surfaces = ["lumen"]'), "no surface 'lumen'"),
+    "wrong_type": (lambda t: t.replace("inner_radius_mm = 10.0", 'inner_radius_mm = "ten"'),
+                   "scene.geometry.inner_radius_mm"),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_bad_scene_fails_in_one_line(case, tmp_path):
+    edit, needle = CASES[case]
+    scene = write_variant(tmp_path, edit(base_text()))
+    out = tmp_path / "results" / "run"
+    proc = cli("run", str(scene), "--out", str(out), timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "results").exists() or not any((tmp_path / "results").iterdir())
+
+
+def test_missing_scene_file(tmp_path):
+    proc = cli("run", str(tmp_path / "nope.toml"))
+    assert proc.returncode == 2 and proc.stderr.startswith("error: ") and "cannot read" in proc.stderr
+
+
+def test_refuse_policy_stops_an_unstable_law(tmp_path):
+    text = base_text().replace('law = "neo_hookean"\nmu_MPa = 0.1', 'preset = "yeoh_a10"\non_unstable = "refuse"')
+    proc = cli("run", str(write_variant(tmp_path, text)), "--out", str(tmp_path / "r"))
+    assert proc.returncode == 2
+    assert "not Drucker-stable" in proc.stderr and "I1-3 in 0.0069-0.0487" in proc.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_scene_data_of_every_case_loads():
+    from fem.scene import scene_from_dict
+
+    for p in (Path(__file__).resolve().parents[1] / "cases").glob("*.toml"):
+        scene_from_dict(scene_data(p.stem))

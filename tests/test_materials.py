@@ -1,0 +1,156 @@
+"""Constitutive laws at homogeneous deformations against hand-derived closed forms.
+
+The FEM differentiates the energy with ufl.diff; here the resulting Cauchy stress is
+evaluated on a one-cell mesh and compared with the textbook expressions for an
+I1bar-J-I4 energy (Holzapfel, Nonlinear Solid Mechanics, ch. 6):
+    sigma = (2/J) W1 dev(bbar) + U'(J) I + (2/J) Wf'(I4) (F a0) x (F a0),
+    bbar = J^(-2/3) F F^T,  W1 = dW/dI1bar.
+"""
+
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem, mesh
+from mpi4py import MPI
+
+from materials.energy import strain_energy
+from materials.errors import MaterialError
+from materials.laws import Fiber, NeoHookean, PowerLaw, Volumetric, Yeoh
+from materials.presets import law_from_preset, presets
+
+LAWS = {
+    "neo_hookean": NeoHookean(mu_MPa=0.1),
+    "yeoh_a15": law_from_preset("yeoh_a15"),
+    "yeoh_a10": law_from_preset("yeoh_a10"),
+    "power_law_ds10": law_from_preset("dragon_skin_10"),
+}
+
+
+def deformations():
+    lam = 1.35
+    return {
+        # uniaxial stretch with a slightly compressible lateral contraction
+        "uniaxial": np.diag([lam, 1.01 * lam ** -0.5, 1.01 * lam ** -0.5]),
+        "equibiaxial": np.diag([lam, lam, 0.98 * lam ** -2]),
+        "simple_shear": np.array([[1.0, 0.6, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),
+    }
+
+
+def ufl_cauchy(Fnum, iso, vol, fibers):
+    """Cauchy stress from ufl.diff of the energy, evaluated at a constant F."""
+    m = mesh.create_unit_cube(MPI.COMM_SELF, 1, 1, 1)
+    # u = (F - I) X is linear, so P1 represents it exactly and grad u = F - I in every cell.
+    u = fem.Function(fem.VectorFunctionSpace(m, ("CG", 1)))
+    u.interpolate(lambda X: (Fnum - np.eye(3)) @ X)
+    F = ufl.variable(ufl.Identity(3) + ufl.grad(u))
+    W = strain_energy(F, iso, vol, [(f, ufl.as_vector(a.tolist())) for f, a in fibers])
+    sigma = ufl.diff(W, F) * F.T / ufl.det(F)
+    expr = fem.Expression(sigma, np.array([[0.25, 0.25, 0.25]]))
+    return expr.eval(np.array([0], dtype=np.int32)).reshape(3, 3)
+
+
+def closed_form_cauchy(Fnum, iso, vol, fibers):
+    J = np.linalg.det(Fnum)
+    bbar = J ** (-2 / 3) * Fnum @ Fnum.T
+    W1 = float(iso.dpsi_np(np.trace(bbar) - 3.0))
+    sigma = 2 / J * W1 * (bbar - np.trace(bbar) / 3 * np.eye(3)) + float(vol.dU_np(J)) * np.eye(3)
+    for f, a in fibers:
+        fa = Fnum @ a
+        sigma += 2 / J * float(f.dpsi_np(fa @ fa)) * np.outer(fa, fa)
+    return sigma
+
+
+@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("deformation", ["uniaxial", "equibiaxial", "simple_shear"])
+@pytest.mark.parametrize("with_fiber", [False, True])
+def test_homogeneous_stress_matches_closed_form(law, deformation, with_fiber):
+    iso = LAWS[law]
+    vol = Volumetric(kappa_MPa=50 * iso.mu0)
+    a0 = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)  # stretched in all three deformations
+    fibers = [(Fiber(E_MPa=2.0), a0)] if with_fiber else []
+    Fnum = deformations()[deformation]
+    s_ufl = ufl_cauchy(Fnum, iso, vol, fibers)
+    s_ref = closed_form_cauchy(Fnum, iso, vol, fibers)
+    assert np.linalg.norm(s_ufl - s_ref) <= 1e-8 * np.linalg.norm(s_ref)
+
+
+def test_fiber_is_inactive_in_compression():
+    iso, vol = NeoHookean(mu_MPa=0.1), Volumetric(kappa_MPa=10.0)
+    F = np.diag([0.8, 1.1, 1.12])  # the fiber along x is shortened
+    with_f = ufl_cauchy(F, iso, vol, [(Fiber(E_MPa=100.0), np.array([1.0, 0.0, 0.0]))])
+    without = ufl_cauchy(F, iso, vol, [])
+    assert np.array_equal(with_f, without)
+
+
+def test_power_law_energy_reproduces_uniaxial_law():
+    """Incompressible uniaxial nominal stress P = dW/dlam of the *energy* (by central
+    differences of psi_iso, independent of the fit's own algebra) vs the raw law."""
+    for name in ("ecoflex_0030", "dragon_skin_10", "dragon_skin_20"):
+        law = law_from_preset(name)
+        eps = np.linspace(5 * law.eps_reg, 1.5, 300)
+        lam = 1 + eps
+        h = 1e-6
+        W = lambda l, law=law: law.psi_iso(l ** 2 + 2 / l)  # noqa: E731
+        P = (W(lam + h) - W(lam - h)) / (2 * h)
+        raw = law.raw_stress(eps)
+        assert np.max(np.abs(P / raw - 1)) < 0.01, name
+        # finite tangent at the reference state: mu0 = 2 W'(0) is finite and positive
+        assert 0 < law.mu0 < 1.0
+        # and the energy is smooth there: the uniaxial tangent dP/dlam at lam = 1 is 3 mu0
+        P0 = (W(1 + 2 * h) - 2 * W(1 + h) + W(1.0)) / h ** 2
+        assert P0 == pytest.approx(3 * law.mu0, rel=1e-2)
+
+
+def test_datasheet_presets_pass_through_datasheet_points():
+    from materials.fit import datasheet_points
+
+    sheet = {"ecoflex_0030": (10, 200, 900), "dragon_skin_10": (22, 475, 1000), "dragon_skin_20": (49, 550, 620)}
+    for name, pts in sheet.items():
+        p = presets()[name]
+        strain, stress = datasheet_points(*pts)
+        model = p["a_kPa"] * strain ** p["b"] + p["c_kPa"] * strain ** p["d"]
+        np.testing.assert_allclose(model, stress, rtol=1e-4)
+
+
+def test_fit_tools_recover_known_parameters():
+    from materials.fit import fit_power_law, fit_yeoh
+
+    eps = np.linspace(0.05, 2.0, 40)
+    stress = 120 * eps ** 0.6 + 4 * eps ** 2.5
+    p = fit_power_law(eps, stress)
+    assert p["a_kPa"] == pytest.approx(120, rel=1e-4) and p["b"] == pytest.approx(0.6, rel=1e-4)
+    assert p["c_kPa"] == pytest.approx(4, rel=1e-3) and p["d"] == pytest.approx(2.5, rel=1e-4)
+    C = [0.1, -0.01, 0.002]
+    lam = 1 + eps
+    x = lam ** 2 + 2 / lam - 3
+    P = 2 * (lam - lam ** -2) * (C[0] + 2 * C[1] * x + 3 * C[2] * x ** 2) * 1e3
+    np.testing.assert_allclose(fit_yeoh(eps, P, 3)["C_MPa"], C, rtol=1e-8)
+
+
+def test_fit_cli_on_a_csv(tmp_path):
+    from materials.fit import main
+
+    eps = np.linspace(0.05, 1.5, 20)
+    csv = tmp_path / "curve.csv"
+    np.savetxt(csv, np.c_[eps, 100 * eps ** 0.8 + 3 * eps ** 3], delimiter=",", header="strain,stress_kPa")
+    assert main(["power_law", str(csv), "--b", "0.8", "--d", "3"]) == 0
+    assert main(["power_law", str(tmp_path / "missing.csv")]) == 2
+
+
+@pytest.mark.parametrize("bad", [
+    lambda: NeoHookean(mu_MPa=-0.1),
+    lambda: Yeoh(C_MPa=(-0.1, 0.0)),
+    lambda: Yeoh(C_MPa=()),
+    lambda: PowerLaw(a_kPa=100, b=1.2, c_kPa=1, d=3),
+    lambda: PowerLaw(a_kPa=100, b=0.8, c_kPa=1, d=0.5),
+    lambda: Volumetric(kappa_MPa=0.0),
+    lambda: Fiber(E_MPa=float("nan")),
+])
+def test_bad_parameters_are_rejected(bad):
+    with pytest.raises(MaterialError):
+        bad()
+
+
+def test_unknown_preset_is_rejected():
+    with pytest.raises(MaterialError, match="unknown material preset 'dragon_skin_99'"):
+        law_from_preset("dragon_skin_99")

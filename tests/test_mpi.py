@@ -1,0 +1,34 @@
+"""Serial and mpirun -n 2 runs of the same scene agree to 1e-6 relative."""
+
+import json
+
+import pytest
+
+from conftest import cli
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("case", ["tube_neohooke", "tube_fiber"])
+def test_one_and_two_ranks_agree(case, tmp_path):
+    runs = {}
+    for ranks in (1, 2):
+        out = tmp_path / f"np{ranks}"
+        proc = cli("run", f"cases/{case}.toml", "--out", str(out), "--no-render", "--quiet", ranks=ranks)
+        assert proc.returncode == 0, proc.stderr
+        runs[ranks] = json.loads((out / "history.json").read_text())["steps"]
+        assert json.loads((out / "sidecar.json").read_text())["ranks"] == ranks
+    assert len(runs[1]) == len(runs[2])
+    for a, b in zip(runs[1], runs[2]):
+        assert a["inner_radius_mm"] == pytest.approx(b["inner_radius_mm"], rel=1e-6)
+        assert a["newton_iterations"] == b["newton_iterations"]
+
+
+@pytest.mark.mpi
+def test_bad_input_under_mpi_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((tmp_path.parent / "x").name and open("cases/tube_neohooke.toml").read().replace(
+        "outer_radius_mm = 20.0", "outer_radius_mm = 5.0"))
+    proc = cli("run", str(bad), "--out", str(tmp_path / "r"), ranks=2)
+    assert proc.returncode == 2
+    assert proc.stderr.count("error: ") == 1
+    assert not (tmp_path / "r").exists()
