@@ -125,7 +125,8 @@ class NewtonSolver:
         # An explicit prefix: without one, options set for "the" solver are silently ignored.
         prefix = f"spa{_SOLVER_COUNT[0]}_"
         opts = PETSc.Options()
-        for k, v in base_petsc_options(self.spec).items():
+        options = base_petsc_options(self.spec)
+        for k, v in options.items():
             opts[prefix + k] = v
         snes = PETSc.SNES().create(self.comm)
         snes.setOptionsPrefix(prefix)
@@ -135,8 +136,18 @@ class NewtonSolver:
             snes.setLineSearchPreCheck(self._domain_precheck)
         snes.setFromOptions()
         snes.getKSP().setFromOptions()
+        self._pending_options = [prefix + k for k in options]
         self.snes = snes
         self.prefix = prefix
+
+    def _release_options(self) -> None:
+        """The options database holds at most 512 entries.  Ours are read by SNES/KSP/PC at
+        setFromOptions and by MUMPS at its first factorization, so after the first solve of a
+        fresh SNES they can go."""
+        opts = PETSc.Options()
+        for key in self._pending_options:
+            opts.delValue(key)
+        self._pending_options = []
 
     def options(self) -> dict[str, Any]:
         return base_petsc_options(self.spec)
@@ -200,9 +211,11 @@ class NewtonSolver:
         try:
             self.snes.solve(None, self.x)
         except PETSc.Error as exc:  # a factorization error (e.g. a singular pivot)
+            self._release_options()
             self.reset()
             return NewtonResult(False, self.snes.getIterationNumber(), math.inf, f"PETSc error {exc.ierr}")
         wall = time.perf_counter() - t0
+        self._release_options()
         reason = self.snes.getConvergedReason()
         its = self.snes.getIterationNumber()
         fnorm = self.snes.getFunctionNorm()
