@@ -1,0 +1,114 @@
+"""Analytic beam models: hand-derivable limits (docs/analytic.md)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from analytic.design import BendingDesign
+from analytic.models import (
+    KPA,
+    BeamModel,
+    LinearUniaxial,
+    PowerLawUniaxial,
+    block_force,
+    clamped_pinned,
+    polygerinos,
+    polygerinos_block_force,
+    sun,
+)
+from materials.presets import preset
+
+
+def ds10():
+    p = preset("dragon_skin_10")
+    return PowerLawUniaxial(p["a_kPa"], p["b"], p["c_kPa"], p["d"])
+
+
+PROFILES = ("8-10-16", "8-14-16")
+
+
+def test_zero_pressure_gives_zero_angle_and_force():
+    for prof in PROFILES:
+        m = sun(BendingDesign.from_profile(prof), ds10())
+        assert m.angle_curve(np.array([0.0]))[0] == 0.0
+        assert block_force(m, 0.0, 0.2).force_N == 0.0
+        assert polygerinos_block_force(m, 0.0) == 0.0
+
+
+def test_linear_material_small_angle_is_M_L_over_EI():
+    """Linear law, no compression, no thread term: theta = M_P L / (E I) about the SCL bottom."""
+    d = BendingDesign.from_profile("8-10-16")
+    E = 0.3
+    m = BeamModel(d, LinearUniaxial(E), inner_compression=False, fiber_axial=False)
+    P_kPa = 0.005  # theta ~ 4e-5: the channel-area change is O(theta) smaller
+    theta = math.radians(m.angle_curve(np.array([P_kPa]))[0])
+    M_P = P_kPa * KPA * d.wc_mm ** 2 * d.yc
+    EI = m.bending_stiffness(E)
+    assert theta == pytest.approx(M_P * d.length_mm / EI, rel=1e-4)
+    # and the hand value of E I: silicone annulus + SCL, second moments about y = 0
+    wo, wc, ts, yc = d.wo_mm, d.wc_mm, d.scl_thickness_mm, d.yc
+    I_sil = wo * (wo ** 3 - ts ** 3) / 3 - (wc ** 4 / 12 + wc ** 2 * yc ** 2)
+    I_scl = wo * ts ** 3 / 3
+    assert EI == pytest.approx(E * I_sil + d.scl_E_MPa * I_scl, rel=1e-12)
+
+
+def test_without_compression_the_profiles_are_identical():
+    a = polygerinos(BendingDesign.from_profile("8-10-16"), ds10())
+    b = polygerinos(BendingDesign.from_profile("8-14-16"), ds10())
+    p = np.linspace(0, 150, 31)
+    np.testing.assert_allclose(a.angle_curve(p), b.angle_curve(p), rtol=1e-12)
+    assert block_force(a, 80, 0.2).force_N == pytest.approx(block_force(b, 80, 0.2).force_N, rel=1e-12)
+
+
+def test_with_compression_8_14_16_bends_more_and_pushes_harder():
+    a = sun(BendingDesign.from_profile("8-10-16"), ds10())
+    b = sun(BendingDesign.from_profile("8-14-16"), ds10())
+    p = np.linspace(10, 100, 10)
+    assert np.all(b.angle_curve(p) > a.angle_curve(p))
+    assert b.p_at_angle_kPa(180) < a.p_at_angle_kPa(180)
+    assert block_force(b, 50, 0.2).force_N > block_force(a, 50, 0.2).force_N
+
+
+def test_clamped_pinned_closed_form():
+    """No tip axial force: F = 3 M / (2 L); max |w| = M L^2 / (27 EI) at x = 2L/3, where w' = 0."""
+    M, EI, L = 12.0, 5e3, 100.0
+    F, x, w = clamped_pinned(M, EI, L)
+    assert F == pytest.approx(3 * M / (2 * L), rel=1e-14)
+    i = np.argmax(np.abs(w))
+    assert x[i] == pytest.approx(2 * L / 3, abs=L / 1000)
+    assert abs(w[i]) == pytest.approx(M * L ** 2 / (27 * EI), rel=1e-6)
+    assert abs(w[-1]) < 1e-12 and abs(np.gradient(w, x, edge_order=2)[0]) < 1e-6
+
+
+def test_tip_axial_tension_tends_to_the_linear_solution_and_keeps_the_supports():
+    M, EI, L = 12.0, 5e3, 100.0
+    F0, _, w0 = clamped_pinned(M, EI, L)
+    F1, x, w1 = clamped_pinned(M, EI, L, N=1e-6)
+    assert F1 == pytest.approx(F0, rel=1e-5)
+    np.testing.assert_allclose(w1, w0, atol=1e-6 * np.abs(w0).max())
+    F2, x, w2 = clamped_pinned(M, EI, L, N=5.0)
+    assert abs(w2[0]) < 1e-12 and abs(w2[-1]) < 1e-10 and abs(np.gradient(w2, x, edge_order=2)[0]) < 1e-4
+    assert np.abs(w2).max() < np.abs(w0).max()  # tension stiffens
+
+
+def test_polygerinos_force_is_moment_over_length():
+    d = BendingDesign.from_profile("8-10-16")
+    m = polygerinos(d, ds10())
+    P = 60.0
+    assert polygerinos_block_force(m, P) == pytest.approx(P * KPA * d.wc_mm ** 2 * d.yc / d.length_mm, rel=1e-12)
+
+
+def test_nonlinear_corrections_converge_and_change_little_at_small_pressure():
+    m = sun(BendingDesign.from_profile("8-10-16"), ds10())
+    lin = block_force(m, 5.0, 0.2)
+    nl = block_force(m, 5.0, 0.2, arm_shortening=True, area_change=True)
+    assert nl.span_mm < m.design.length_mm
+    assert nl.force_N == pytest.approx(lin.force_N, rel=2e-2)
+
+
+def test_bad_design_is_rejected():
+    with pytest.raises(ValueError, match="wf_mm = 8.0 must exceed wc_mm"):
+        BendingDesign.from_profile("8-8-16")
+    with pytest.raises(ValueError, match="scl_thickness_mm"):
+        BendingDesign.from_profile("8-14-16", scl_thickness_mm=1.5)
