@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi bench lint clean
+.PHONY: setup case test test-fast test-mpi bench compare lint clean
 
 setup: .venv/.setup-done
 
@@ -41,6 +41,10 @@ test-mpi: setup
 
 bench: setup
 	$(PYTHON) -m fem.bench --np $(NP)
+	$(PYTHON) -m analytic.bench
+
+compare: setup
+	$(PYTHON) -m analytic.compare
 
 lint: setup
 	$(PYTHON) -m ruff check .

@@ -112,3 +112,32 @@ def test_bad_design_is_rejected():
         BendingDesign.from_profile("8-8-16")
     with pytest.raises(ValueError, match="scl_thickness_mm"):
         BendingDesign.from_profile("8-14-16", scl_thickness_mm=1.5)
+
+
+def test_compare_reports_missing_fem_as_missing(tmp_path):
+    from analytic.compare import compare
+
+    summary = compare(tmp_path / "no_results", tmp_path / "compare")
+    assert len(summary["configurations"]) == 6
+    assert all(r["fem"] == "missing" and r["fem_p180_kPa"] is None for r in summary["configurations"])
+    assert summary["AD_MD"]["sun_vs_fem"] == "missing"
+    for stem in ("8-10-16_ecoflex_0030", "8-14-16_dragon_skin_20"):
+        for ext in (".png", ".csv", ".md"):
+            assert (tmp_path / "compare" / (stem + ext)).exists()
+        assert "missing" in (tmp_path / "compare" / (stem + ".md")).read_text()
+
+
+def test_compare_reads_a_fem_curve(tmp_path):
+    """A FEM history with a known curve gives the interpolated p180 and finite AD / MD."""
+    import json
+
+    from analytic.compare import compare
+
+    folder = tmp_path / "results" / "bending" / "8-10-16_dragon_skin_10_free"
+    folder.mkdir(parents=True)
+    steps = [{"pressure_kPa": p, "tip_angle_deg": 1.5 * p} for p in np.linspace(0, 150, 16)]
+    (folder / "history.json").write_text(json.dumps({"steps": steps}))
+    summary = compare(tmp_path / "results", tmp_path / "compare")
+    rec = next(r for r in summary["configurations"] if r["profile"] == "8-10-16" and r["silicone"] == "dragon_skin_10")
+    assert rec["fem_p180_kPa"] == pytest.approx(120.0)
+    assert rec["sun_vs_fem_AD_deg"] is not None and rec["sun_vs_fem_MD_deg"] >= rec["sun_vs_fem_AD_deg"]
