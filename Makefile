@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi bench compare lint clean
+.PHONY: setup case test test-fast test-mpi bench compare bending lint clean
 
 setup: .venv/.setup-done
 
@@ -44,6 +44,12 @@ bench: setup
 	$(PYTHON) -m analytic.bench
 
 compare: setup
+	$(PYTHON) -m analytic.compare
+
+# All bending results (6 free-bending and 6 block-force scenes), the summary and the
+# sensitivity table; then the analytic comparison, which reads them.
+bending: setup
+	$(PYTHON) -m studies.bending --fidelity $(FIDELITY) --np $(NP) --sensitivity
 	$(PYTHON) -m analytic.compare
 
 lint: setup

@@ -21,14 +21,25 @@ def _circumferential_z(x, geometry: dict[str, Any]):
 
 
 def _square_hoop_x(x, geometry: dict[str, Any]):
-    """Tangent to a square centred on the x axis: along z on the faces |y| > |z|, else along y."""
-    on_side = ufl.gt(abs(x[1]), abs(x[2]))
-    t = ufl.conditional(on_side, 1.0, 0.0) * ufl.as_vector((0.0, 0.0, 1.0)) + \
-        ufl.conditional(on_side, 0.0, 1.0) * ufl.as_vector((0.0, 1.0, 0.0))
+    """Hoop direction of a square tube along x, centred at (y_c, 0), y_c = wo/2 (the actuator):
+    along z on the top and bottom walls (|y - y_c| > |z|), along y on the side walls."""
+    yc = 0.5 * geometry.get("wo_mm", 16.0)
+    top_bottom = ufl.gt(abs(x[1] - yc), abs(x[2]))
+    t = ufl.conditional(top_bottom, 1.0, 0.0) * ufl.as_vector((0.0, 0.0, 1.0)) + \
+        ufl.conditional(top_bottom, 0.0, 1.0) * ufl.as_vector((0.0, 1.0, 0.0))
     return t, ufl.as_vector((1.0, 0.0, 0.0))
 
 
-FIELDS = {"circumferential_z": _circumferential_z, "square_hoop_x": _square_hoop_x}
+def _constant(axis: int):
+    e = [0.0, 0.0, 0.0]
+    e[axis] = 1.0
+    ortho = [0.0, 0.0, 0.0]
+    ortho[(axis + 1) % 3] = 1.0
+    return lambda x, geometry: (ufl.as_vector(e), ufl.as_vector(ortho))
+
+
+FIELDS = {"circumferential_z": _circumferential_z, "square_hoop_x": _square_hoop_x,
+          "x": _constant(0), "y": _constant(1), "z": _constant(2)}
 
 
 def fiber_direction(name: str, x, pitch_deg: float, geometry: dict[str, Any]):

@@ -61,7 +61,7 @@ class ResultFolder:
         self.xdmf: io.XDMFFile | None = None
 
     # ---------------------------------------------------------------- fields
-    def open_fields(self, mech: Mechanics) -> None:
+    def open_fields(self, mech: Mechanics, xdmf: bool = True) -> None:
         """Fields live on the geometry's own Lagrange space, which XDMF can store."""
         mesh = mech.mesh
         gdeg = mesh.ufl_domain().ufl_coordinate_element().degree()
@@ -80,12 +80,15 @@ class ResultFolder:
             self.vm_exprs.append((fem.Expression(ufl.sqrt(1.5 * ufl.inner(s, s)), pts), cells))
             self.region_out.x.array[cells] = mech.cell_names[name]
         self.mech = mech
-        self.xdmf = io.XDMFFile(self.comm, str(self.path / "fields.xdmf"), "w")
-        self.xdmf.write_mesh(mesh)
-        self.xdmf.write_meshtags(mech.cell_tags)
-        self.write_fields(0.0)
+        if xdmf:
+            self.xdmf = io.XDMFFile(self.comm, str(self.path / "fields.xdmf"), "w")
+            self.xdmf.write_mesh(mesh)
+            self.xdmf.write_meshtags(mech.cell_tags)
+            self.write_fields(0.0)
 
     def _update(self) -> None:
+        if not hasattr(self, "u_out"):
+            raise RuntimeError("open_fields() first")
         self.u_out.interpolate(self.mech.u)
         self.J_out.interpolate(self.J_expr)
         for expr, cells in self.vm_exprs:
@@ -109,6 +112,18 @@ class ResultFolder:
                 w.writerow([f"{k} [{units[k]}]" if units.get(k) else k for k in keys])
                 for r in rows:
                     w.writerow([r.get(k, "") for k in keys])
+
+    def write_line_curves(self, qoi: str, times: list[float], curves: list[np.ndarray]) -> None:
+        """Deformed line of every converged step: <qoi>_line.csv, columns X, Y, Z (reference)
+        and ux, uy, uz (mm), one block per step."""
+        if self.comm.rank != 0:
+            return
+        with (self.path / f"{qoi}_line.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["step", "t", "X_mm", "Y_mm", "Z_mm", "ux_mm", "uy_mm", "uz_mm"])
+            for i, (t, c) in enumerate(zip(times, curves), start=1):
+                for row in c:
+                    w.writerow([i, t, *(f"{v:.6g}" for v in row)])
 
     def write_json(self, name: str, data: dict[str, Any]) -> None:
         if self.comm.rank == 0:

@@ -51,6 +51,8 @@ class Mechanics:
     ds: ufl.Measure
     scene: Scene
     fidelity: Fidelity
+    bc_dofs: dict[tuple[str, str], np.ndarray]
+    lines: dict[str, dict[str, float]]
 
     def set_load(self, t: float) -> None:
         for const, spec in self.pressures:
@@ -133,12 +135,28 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
 
     fdim = mesh.topology.dim - 1
     mesh.topology.create_connectivity(fdim, mesh.topology.dim)
-    bcs = []
+    bcs, bc_dofs = [], {}
     for i, bc in enumerate(scene.bcs):
-        facets = np.concatenate([facet_tags.find(fid) for fid in facet_ids(f"scene.bc[{i}].surfaces", bc.surfaces)])
+        if bc.line:
+            marker = line_marker(f"scene.bc[{i}].line", bc.line, tags)
+        else:
+            facets = np.concatenate([facet_tags.find(fid)
+                                     for fid in facet_ids(f"scene.bc[{i}].surfaces", bc.surfaces)])
         for comp in bc.fix:
             sub = V.sub(COMPONENTS[comp])
-            dofs = fem.locate_dofs_topological(sub, fdim, facets)
+            if bc.line:
+                dofs = fem.locate_dofs_geometrical((sub, sub.collapse()[0]), marker)[0]
+            else:
+                dofs = fem.locate_dofs_topological(sub, fdim, facets)
             bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
+            bc_dofs[(bc.name or f"bc{i}", comp)] = dofs
     return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F, R, dR, bcs,
-                     pressures, materials, densities, dx, ds, scene, fidelity)
+                     pressures, materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines))
+
+
+def line_marker(where: str, name: str, tags) -> object:
+    """Locator of the points on a named straight line of the geometry, e.g. {"x": 105, "y": 0}."""
+    if name not in tags.lines:
+        raise SceneError(f"{where}: no line '{name}' (geometry has {', '.join(tags.lines) or 'none'})")
+    fixed = [(COMPONENTS[a], v) for a, v in tags.lines[name].items()]
+    return lambda x: np.logical_and.reduce([np.isclose(x[i], v, atol=1e-8) for i, v in fixed])

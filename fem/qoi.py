@@ -5,11 +5,15 @@ Each kind compiles its forms once; ``evaluate()`` is called after every converge
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
+import numpy as np
 import ufl
 from dolfinx import fem
+from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from .errors import SceneError
 from .problem import Mechanics
@@ -73,8 +77,82 @@ def _pressure(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]
     return lambda: float(const.value) / PRESSURE_UNITS_TO_MPA[pspec.unit]
 
 
+def _tip_angle(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
+    """Rotation (deg) of a face's normal in the bending plane x-y, toward -y (the SCL side).
+
+    The area-weighted deformed normal is int n da = int J F^-T N dA (Nanson), exact and
+    additive over ranks; the angle is unwrapped step to step so it can pass 180 degrees."""
+    ds = mech.ds(_surface(mech, spec, where))
+    N = ufl.FacetNormal(mech.mesh)
+    n = ufl.det(mech.F) * ufl.inv(mech.F).T * N
+    forms = [fem.form(n[i] * ds) for i in (0, 1)]
+    comm = mech.mesh.comm
+    state = {"prev": 0.0}
+
+    def value() -> float:
+        nx, ny = (comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) for f in forms)
+        a = math.degrees(math.atan2(-ny, nx))
+        a += 360.0 * round((state["prev"] - a) / 360.0)
+        state["prev"] = a
+        return a
+
+    return value
+
+
+def _reaction(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
+    """Force (N) that a Dirichlet condition exerts on the solid along one axis, times ``scale``.
+
+    At a constrained dof the residual R = f_int - f_ext is exactly the constraint force."""
+    (comp,) = spec.axes if len(spec.axes) == 1 else (None,)
+    key = (spec.bc, comp)
+    if key not in mech.bc_dofs:
+        raise SceneError(f"{where}.bc: no [[bc]] named '{spec.bc}' fixing '{spec.axes}'")
+    owned = mech.V.dofmap.index_map.size_local * mech.V.dofmap.index_map_bs
+    dofs = mech.bc_dofs[key]
+    dofs = dofs[dofs < owned]
+    R = fem.form(mech.R)
+    comm = mech.mesh.comm
+
+    def value() -> float:
+        b = fpetsc.assemble_vector(R)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        local = float(b.array[dofs].sum())
+        b.destroy()
+        return spec.scale * comm.allreduce(local, op=MPI.SUM)
+
+    return value
+
+
+class LineDeflection:
+    """Deformed positions of the nodes on a named line (the neutral line of a beam-like
+    actuator): records every converged curve and returns the largest |u| normal to the line
+    along ``axes`` (one axis, e.g. 'y')."""
+
+    def __init__(self, mech: Mechanics, spec: QoISpec, where: str) -> None:
+        if len(spec.axes) != 1:
+            raise SceneError(f"{where}.axes: line_deflection needs exactly one axis")
+        from .problem import line_marker
+
+        marker = line_marker(f"{where}.line", spec.line, mech)
+        X = mech.V.tabulate_dof_coordinates()
+        n_owned = mech.V.dofmap.index_map.size_local
+        self.nodes = np.flatnonzero(marker(X[:n_owned].T))
+        self.X = X[self.nodes]
+        self.u, self.axis, self.comm = mech.u, COMPONENTS[spec.axes], mech.mesh.comm
+        self.curves: list[np.ndarray] = []
+
+    def __call__(self) -> float:
+        U = self.u.x.array.reshape(-1, 3)[self.nodes]
+        parts = self.comm.allgather(np.hstack([self.X, U]))
+        data = np.vstack(parts)
+        data = data[np.argsort(data[:, 0])]
+        self.curves.append(data)
+        return float(np.abs(data[:, 3 + self.axis]).max()) if len(data) else 0.0
+
+
 KINDS = {"mean_radius": _mean_radius, "mean_displacement": _mean_displacement,
-         "max_displacement": _max_displacement, "pressure": _pressure}
+         "max_displacement": _max_displacement, "pressure": _pressure, "tip_angle": _tip_angle,
+         "reaction": _reaction, "line_deflection": LineDeflection}
 
 
 def build_qois(mech: Mechanics) -> dict[str, Callable[[], float]]:

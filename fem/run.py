@@ -15,7 +15,7 @@ from geometry import create_mesh
 from .errors import SceneError
 from .output import ResultFolder, command_line, versions
 from .problem import build_mechanics
-from .qoi import build_qois
+from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation
 from .scene import PRESSURE_UNITS_TO_MPA, Scene, load_scene, resolve_material
 from .solver import MinDetF, NewtonSolver, ramp
@@ -81,8 +81,8 @@ def run_scene(
     try:
         min_j = MinDetF(mech.u, fid.quadrature_degree)
         solver = NewtonSolver(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, min_jacobian=min_j)
-        if fields:
-            folder.open_fields(mech)
+        if fields or render:
+            folder.open_fields(mech, xdmf=fields)
         t_setup = time.perf_counter()
 
         def on_converged(t: float) -> dict[str, float]:
@@ -91,10 +91,7 @@ def run_scene(
             return {k: f() for k, f in qois.items()}
 
         def should_stop(values: dict[str, float]) -> str | None:
-            st = scene.stop
-            if st is not None and values[st.qoi] > st.above:
-                return f"stop criterion reached: {st.qoi} = {values[st.qoi]:.6g} > {st.above:g}"
-            return None
+            return next((m for st in scene.stop if (m := st.reached(values[st.qoi]))), None)
 
         breaks = tuple(t for p in scene.pressures for t, _ in p.path)
         result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
@@ -133,6 +130,9 @@ def run_scene(
                 "assemble_s": sum(s.assemble_s for s in result.steps),
                 "linear_solve_s": sum(s.solve_s for s in result.steps)}
         folder.write_history(rows, units)
+        for name, q in qois.items():
+            if isinstance(q, LineDeflection) and rows:
+                folder.write_line_curves(name, [r["t"] for r in rows], q.curves[: len(rows)])
         folder.write_json("sidecar.json", {
             "scene": scene.name, "scene_file": scene.path, "scene_toml": scene.source, "command": command_line(),
             "status": status, "message": result.message, "t_reached": result.t_reached,

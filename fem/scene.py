@@ -71,6 +71,7 @@ class FiberSpec:
     E_MPa: float
     direction: str
     pitch_deg: float = 0.0
+    tension_only: bool = True
 
 
 @dataclass(frozen=True)
@@ -105,8 +106,12 @@ class PressureSpec:
 
 @dataclass(frozen=True)
 class BCSpec:
-    surfaces: tuple[str, ...]
+    """Homogeneous Dirichlet condition on tagged surfaces or on a named line of the geometry."""
+
+    surfaces: tuple[str, ...] = ()
+    line: str = ""
     fix: tuple[str, ...] = ("x", "y", "z")
+    name: str = ""
 
 
 @dataclass(frozen=True)
@@ -116,6 +121,9 @@ class QoISpec:
     surface: str = ""
     axes: str = "xyz"
     unit: str = ""
+    bc: str = ""  # the [[bc]] whose reaction a "reaction" QoI sums
+    line: str = ""  # a named line of the geometry (line_deflection)
+    scale: float = 1.0  # e.g. 2 for a force of a half model cut on its symmetry plane
 
 
 @dataclass(frozen=True)
@@ -137,8 +145,18 @@ class ReferenceSpec:
 
 @dataclass(frozen=True)
 class StopSpec:
+    """End the ramp (as a success) once the QoI rises above / falls below a value."""
+
     qoi: str
-    above: float
+    above: float | None = None
+    below: float | None = None
+
+    def reached(self, value: float) -> str | None:
+        if self.above is not None and value > self.above:
+            return f"stop criterion reached: {self.qoi} = {value:.6g} > {self.above:g}"
+        if self.below is not None and value < self.below:
+            return f"stop criterion reached: {self.qoi} = {value:.6g} < {self.below:g}"
+        return None
 
 
 @dataclass(frozen=True)
@@ -156,7 +174,7 @@ class Scene:
     qois: tuple[QoISpec, ...]
     gravity_m_s2: tuple[float, float, float] | None = None
     reference: ReferenceSpec | None = None
-    stop: StopSpec | None = None
+    stop: tuple[StopSpec, ...] = ()
     source: str = ""  # the TOML text, for the sidecar
     path: str = ""
 
@@ -183,6 +201,10 @@ def _coerce(where: str, tp: Any, value: Any) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             _fail(where, f"{value!r} is not an integer")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            _fail(where, f"{value!r} is not true or false")
         return value
     if tp is str:
         if not isinstance(value, str):
@@ -251,6 +273,15 @@ def _material(where: str, table: dict[str, Any]) -> MaterialSpec:
 
 def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene file; raise SceneError with one line on any problem."""
+    data, text = load_scene_data(path)
+    return scene_from_dict(data, source=text, path=str(path))
+
+
+def load_scene_data(path: str | Path) -> tuple[dict[str, Any], str]:
+    """The scene's TOML tables with ``extends`` resolved, and the text of every file read.
+
+    A scene may extend a base scene (a path relative to its own file): tables merge key by
+    key, any other value (lists included) replaces the base's."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -260,7 +291,20 @@ def load_scene(path: str | Path) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: malformed TOML ({exc})") from None
-    return scene_from_dict(data, source=text, path=str(path))
+    head = data.get("scene")
+    base = head.pop("extends", None) if isinstance(head, dict) else None
+    if base is not None:
+        parent, parent_text = load_scene_data(path.parent / _coerce("scene.scene.extends", str, base))
+        data = _merge(parent, data)
+        text = f"# extends {base}\n{parent_text}\n# ---- {path.name}\n{text}"
+    return data, text
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 _TOP = {"scene", "geometry", "materials", "pressure", "bc", "fidelity", "solver", "qoi", "gravity", "reference", "stop"}
@@ -291,7 +335,12 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         if key not in sig.parameters:
             _fail(f"scene.geometry.{key}", f"unknown key for builder '{bname}' (expected {', '.join(sig.parameters)})")
         default = sig.parameters[key].default
-        if isinstance(default, float):
+        if key == "mesh_size_mm":
+            _fail(f"scene.geometry.{key}", "the mesh size belongs to [fidelity.<name>]")
+        if isinstance(default, bool):
+            if not isinstance(val, bool):
+                _fail(f"scene.geometry.{key}", f"{val!r} is not true or false")
+        elif isinstance(default, float):
             geo[key] = _coerce(f"scene.geometry.{key}", float, val)
     try:
         b.validate(**geo)
@@ -317,6 +366,8 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
             _fail(f"{where}.surfaces", "is empty")
     bcs = tuple(_build(f"scene.bc[{i}]", BCSpec, b_) for i, b_ in enumerate(data.get("bc", [])))
     for i, bc in enumerate(bcs):
+        if bool(bc.surfaces) == bool(bc.line):
+            _fail(f"scene.bc[{i}]", "give either surfaces = [...] or line = \"...\"")
         for c in bc.fix:
             if c not in COMPONENTS:
                 _fail(f"scene.bc[{i}].fix", f"'{c}' is not one of x, y, z")
@@ -342,9 +393,16 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
             _fail("scene.gravity", "must be a table with the single key g_m_s2 = [gx, gy, gz]")
         gravity = _coerce("scene.gravity.g_m_s2", tuple[float, float, float], g["g_m_s2"])
     reference = _build("scene.reference", ReferenceSpec, data["reference"]) if "reference" in data else None
-    stop = _build("scene.stop", StopSpec, data["stop"]) if "stop" in data else None
+    stop_raw = data.get("stop", [])
+    if not isinstance(stop_raw, list):
+        _fail("scene.stop", "write stop criteria as [[stop]] tables")
+    stop = tuple(_build(f"scene.stop[{i}]", StopSpec, s) for i, s in enumerate(stop_raw))
+    for i, st in enumerate(stop):
+        if (st.above is None) == (st.below is None):
+            _fail(f"scene.stop[{i}]", "give exactly one of 'above' or 'below'")
     qnames = {q.name for q in qois}
-    for where, q in (("scene.reference.qoi", reference), ("scene.stop.qoi", stop)):
+    checks = [("scene.reference.qoi", reference)] + [(f"scene.stop[{i}].qoi", s) for i, s in enumerate(stop)]
+    for where, q in checks:
         if q is not None and q.qoi not in qnames:
             _fail(where, f"'{q.qoi}' is not a declared [[qoi]] ({', '.join(sorted(qnames)) or 'none'})")
     return Scene(
@@ -391,7 +449,7 @@ def resolve_material(region: str, spec: MaterialSpec) -> ResolvedMaterial:
             density = spec.density_kg_m3
         kappa = spec.kappa_MPa if spec.kappa_MPa > 0 else spec.kappa_over_mu * iso.mu0
         vol = Volumetric(kappa_MPa=kappa)
-        fibers = tuple((Fiber(E_MPa=f.E_MPa), f) for f in spec.fibers)
+        fibers = tuple((Fiber(E_MPa=f.E_MPa, tension_only=f.tension_only), f) for f in spec.fibers)
     except MaterialError as exc:
         raise SceneError(f"{where}: {exc}") from None
     report = drucker_check(iso)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +21,13 @@ from .errors import GeometryError
 
 @dataclass(frozen=True)
 class Tags:
-    """Physical-group names -> integer tags of the volumes and of the boundary facets."""
+    """Physical-group names -> integer tags of the volumes and of the boundary facets, and
+    named straight lines of the solid ({axis: coordinate} of the two fixed coordinates),
+    e.g. an edge on which a scene may constrain a displacement component."""
 
     cells: dict[str, int]
     facets: dict[str, int]
+    lines: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -33,13 +36,15 @@ class Builder:
     validate: Callable[..., None]
     build: Callable[..., Tags]
     doc: str = ""
+    takes_mesh_size: bool = False  # a structured builder sets its own divisions
 
 
 BUILDERS: dict[str, Builder] = {}
 
 
-def register(name: str, validate: Callable[..., None], build: Callable[..., Tags]) -> Builder:
-    b = Builder(name, validate, build, (build.__doc__ or "").strip())
+def register(name: str, validate: Callable[..., None], build: Callable[..., Tags],
+             takes_mesh_size: bool = False) -> Builder:
+    b = Builder(name, validate, build, (build.__doc__ or "").strip(), takes_mesh_size)
     BUILDERS[name] = b
     return b
 
@@ -76,7 +81,7 @@ def mesh_options(gmsh: Any, mesh_size_mm: float, order: int) -> None:
 
 
 def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int, gmsh: Any) -> Tags:
-    tags = b.build(**dims)
+    tags = b.build(**dims, mesh_size_mm=mesh_size_mm) if b.takes_mesh_size else b.build(**dims)
     mesh_options(gmsh, mesh_size_mm, order)
     gmsh.model.mesh.generate(3)
     if order > 1:

@@ -207,7 +207,13 @@ class Volumetric:
 
 @dataclass(frozen=True)
 class Fiber:
-    """Tension-only fiber family: W_f = E/8 (I4 - 1)^2 for I4 > 1, zero otherwise.
+    """Fiber family: W_f = E/8 (I4 - 1)^2, for I4 > 1 only when ``tension_only`` (threads).
+
+    A tension-only family has a kink in its tangent at I4 = 1.  A reinforcement that sits
+    where the fiber strain stays near zero (a fabric layer on the neutral axis of a bending
+    actuator) would switch on and off between Newton iterates; such a layer is better
+    modelled with ``tension_only = False`` (a fabric bonded in silicone resists both ways
+    in its plane).
 
     I4 = a0 . C a0 is the squared stretch along the unit reference direction a0.  The
     small-strain stiffness along a0 is E (smeared modulus of the fiber layer: fiber
@@ -216,16 +222,22 @@ class Fiber:
     """
 
     E_MPa: float
+    tension_only: bool = True
 
     def __post_init__(self) -> None:
         _check_range("fiber", "E_MPa", self.E_MPa, 0.0, 1e6, "MPa")
 
     def psi(self, I4):
-        return ufl.conditional(ufl.gt(I4, 1.0), self.E_MPa / 8.0 * (I4 - 1) ** 2, 0.0)
+        # Active from I4 = 1 on (not just above it): at the reference state the tangent then
+        # carries the fiber stiffness, and the first Newton step of a pressurized, reinforced
+        # wall sees the fibers instead of ballooning without them.
+        w = self.E_MPa / 8.0 * (I4 - 1) ** 2
+        return ufl.conditional(ufl.ge(I4, 1.0 - 1e-12), w, 0.0) if self.tension_only else w
 
     def dpsi_np(self, I4: np.ndarray) -> np.ndarray:
         I4 = np.asarray(I4, dtype=float)
-        return np.where(I4 > 1.0, self.E_MPa / 4.0 * (I4 - 1.0), 0.0)
+        d = self.E_MPa / 4.0 * (I4 - 1.0)
+        return np.where(I4 > 1.0, d, 0.0) if self.tension_only else d
 
 
 IsoLaw = NeoHookean | Yeoh | PowerLaw

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from pathlib import Path
 from typing import Any
 
-from fem.scene import Scene, scene_from_dict
+from fem.scene import Scene, load_scene_data, scene_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def scene_data(name: str) -> dict[str, Any]:
-    with (ROOT / "cases" / f"{name}.toml").open("rb") as fh:
-        return tomllib.load(fh)
+    """Tables of cases/<name>.toml (``extends`` resolved); name may contain a folder."""
+    return load_scene_data(ROOT / "cases" / f"{name}.toml")[0]
 
 
 def variant(name: str, edit=None, **fidelity: Any) -> Scene:

@@ -70,5 +70,8 @@ def test_refuse_policy_stops_an_unstable_law(tmp_path):
 def test_scene_data_of_every_case_loads():
     from fem.scene import scene_from_dict
 
-    for p in (Path(__file__).resolve().parents[1] / "cases").glob("*.toml"):
-        scene_from_dict(scene_data(p.stem))
+    cases = Path(__file__).resolve().parents[1] / "cases"
+    files = sorted(cases.rglob("*.toml"))
+    assert len(files) >= 16
+    for p in files:
+        scene_from_dict(scene_data(str(p.relative_to(cases).with_suffix(""))))

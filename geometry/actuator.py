@@ -1,0 +1,140 @@
+"""Fiber-reinforced bending actuator (Sun et al. 2022 profiles "wc-wf-wo").
+
+Axis along x: the base (clamped) at x = 0, the channel over x in [0, length], the tip cap
+over [length, length + cap].  Cross-section in (y, z): y up from the bottom face, z across,
+channel centred at y_c = wo/2, z = 0:
+
+    channel      |y - y_c|, |z| < wc/2                        (a cavity: not meshed)
+    inner        silicone between the channel and wf/2 - fiber_layer
+    fiber        the fiber layer just inside the fiber-wall square wf (thickness fiber_layer)
+    outer        silicone between wf/2 and wo/2, except the SCL
+    scl          the bottom slab y < scl_thickness, full width
+    cap          the tip cap x > length (the 3D-printed end cap of the experiment)
+
+Every interface is a grid line, so the solid is a union of boxes; they are fragmented into
+one conforming model and meshed transfinitely (structured tets, six per hex cell): the thin
+layers get exactly the divisions asked for, and elements along the axis may be longer than
+across it (``axial_size_factor``), which keeps a P2 beam-like mesh cheap.  With ``half`` the
+model is cut on its mid-plane z = 0, the plane of bending.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .errors import require
+from .gmsh_io import Tags, register
+
+
+def validate_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16.0, length_mm: float = 100.0,
+                      cap_mm: float = 5.0, scl_thickness_mm: float = 1.0, fiber_layer_mm: float = 0.5,
+                      half: bool = True, axial_size_factor: float = 2.5) -> None:
+    require(wc_mm > 0, f"geometry.wc_mm = {wc_mm} must be positive")
+    require(wf_mm > wc_mm, f"geometry.wf_mm = {wf_mm} must exceed wc_mm = {wc_mm}")
+    require(wo_mm > wf_mm, f"geometry.wo_mm = {wo_mm} must exceed wf_mm = {wf_mm}")
+    require(fiber_layer_mm > 0, f"geometry.fiber_layer_mm = {fiber_layer_mm} must be positive")
+    require(wf_mm - 2 * fiber_layer_mm > wc_mm,
+            f"geometry.fiber_layer_mm = {fiber_layer_mm} does not fit between the channel and the fiber wall "
+            f"(at most {(wf_mm - wc_mm) / 2} mm)")
+    require(0 < scl_thickness_mm <= (wo_mm - wf_mm) / 2,
+            f"geometry.scl_thickness_mm = {scl_thickness_mm} must be in (0, {(wo_mm - wf_mm) / 2}] mm "
+            "(the bottom wall outside the fiber wall)")
+    require(length_mm > 0, f"geometry.length_mm = {length_mm} must be positive")
+    require(cap_mm > 0, f"geometry.cap_mm = {cap_mm} must be positive")
+    require(axial_size_factor >= 1, f"geometry.axial_size_factor = {axial_size_factor} must be >= 1")
+
+
+def region_of(y: float, z: float, tip: bool, wc: float, wf: float, wo: float, ts: float, tf: float) -> str:
+    """Region of a cross-section point (cell centre)."""
+    yc = wo / 2
+    r = max(abs(y - yc), abs(z))  # the square 'radius'
+    if tip:
+        return "cap"
+    if r < wc / 2:
+        return "channel"
+    if y < ts:
+        return "scl"
+    if r < wf / 2 - tf:
+        return "inner"
+    if r < wf / 2:
+        return "fiber"
+    return "outer"
+
+
+def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16.0, length_mm: float = 100.0,
+                   cap_mm: float = 5.0, scl_thickness_mm: float = 1.0, fiber_layer_mm: float = 0.5,
+                   half: bool = True, axial_size_factor: float = 2.5, mesh_size_mm: float = 1.0) -> Tags:
+    """Boxes of the cross-section grid x {channel part, cap}, fragmented and tagged."""
+    import gmsh
+
+    occ = gmsh.model.occ
+    yc, L, Lt = wo_mm / 2, length_mm, length_mm + cap_mm
+    ys = sorted({0.0, scl_thickness_mm, yc - wf_mm / 2, yc - wf_mm / 2 + fiber_layer_mm, yc - wc_mm / 2,
+                 yc + wc_mm / 2, yc + wf_mm / 2 - fiber_layer_mm, yc + wf_mm / 2, wo_mm})
+    zpos = [wc_mm / 2, wf_mm / 2 - fiber_layer_mm, wf_mm / 2, wo_mm / 2]
+    zs = sorted({0.0, *zpos} if half else {*zpos, *(-z for z in zpos)})
+    boxes, kinds = [], []
+    for x0, x1, tip in ((0.0, L, False), (L, Lt, True)):
+        for y0, y1 in zip(ys, ys[1:]):
+            for z0, z1 in zip(zs, zs[1:]):
+                kind = region_of(0.5 * (y0 + y1), 0.5 * (z0 + z1), tip, wc_mm, wf_mm, wo_mm, scl_thickness_mm,
+                                 fiber_layer_mm)
+                boxes.append((3, occ.addBox(x0, y0, z0, x1 - x0, y1 - y0, z1 - z0)))
+                kinds.append(kind)
+    out, mapping = occ.fragment(boxes, [])
+    occ.synchronize()
+    volumes: dict[str, list[int]] = {}
+    for kind, children in zip(kinds, mapping):
+        for _, child in children:
+            volumes.setdefault(kind, []).append(child)
+    # The channel is the cavity: remove its boxes (recursive: their unshared faces go too).
+    occ.remove([(3, t) for t in volumes.pop("channel")], recursive=True)
+    occ.synchronize()
+
+    # Structured divisions: every curve is one grid interval along one axis.
+    h_cross, h_axial = mesh_size_mm, axial_size_factor * mesh_size_mm
+    for dim, c in gmsh.model.getEntities(1):
+        x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(dim, c)
+        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+        length, h = (dx, h_axial) if dx > max(dy, dz) else (max(dy, dz), h_cross)
+        gmsh.model.mesh.setTransfiniteCurve(c, max(1, math.ceil(length / h - 1e-9)) + 1)
+    for _, s in gmsh.model.getEntities(2):
+        gmsh.model.mesh.setTransfiniteSurface(s)
+    for _, v in gmsh.model.getEntities(3):
+        gmsh.model.mesh.setTransfiniteVolume(v)
+
+    tol = 1e-6 * wo_mm
+    facets: dict[str, list[int]] = {k: [] for k in ("cavity", "base", "tip", "bottom", "tip_bottom", "top", "side",
+                                                     "sym")}
+    all_vols = [(3, v) for vs in volumes.values() for v in vs]
+    for _, s in gmsh.model.getBoundary(all_vols, combined=True, oriented=False):
+        x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(2, s)
+        cx, cy, cz = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (z0 + z1)
+        if abs(x1 - x0) < tol and abs(cx) < tol:
+            facets["base"].append(s)
+        elif abs(x1 - x0) < tol and abs(cx - Lt) < tol:
+            facets["tip"].append(s)
+        elif half and abs(z1 - z0) < tol and abs(cz) < tol:
+            facets["sym"].append(s)
+        elif abs(y1 - y0) < tol and abs(cy) < tol:
+            facets["tip_bottom" if cx > L else "bottom"].append(s)
+        elif abs(y1 - y0) < tol and abs(cy - wo_mm) < tol:
+            facets["top"].append(s)
+        elif abs(z1 - z0) < tol and abs(abs(cz) - wo_mm / 2) < tol:
+            facets["side"].append(s)
+        else:
+            facets["cavity"].append(s)  # every other outer face bounds the channel
+    order = ["inner", "fiber", "outer", "scl", "cap"]
+    ctags = {}
+    for i, name in enumerate(order):
+        ctags[name] = gmsh.model.addPhysicalGroup(3, volumes[name], i + 1)
+        gmsh.model.setPhysicalName(3, ctags[name], name)
+    ftags = {}
+    for i, (name, ents) in enumerate((k, v) for k, v in facets.items() if v):
+        ftags[name] = gmsh.model.addPhysicalGroup(2, ents, 100 + i)
+        gmsh.model.setPhysicalName(2, ftags[name], name)
+    lines = {"tip_nose_bottom": {"x": Lt, "y": 0.0}, "neutral_line": {"y": 0.0, "z": 0.0}}
+    return Tags(cells=ctags, facets=ftags, lines=lines)
+
+
+register("actuator", validate_actuator, build_actuator, takes_mesh_size=True)

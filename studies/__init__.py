@@ -1,0 +1,1 @@
+"""Studies: sets of scenes run together, with their summary tables and plots."""

@@ -1,0 +1,153 @@
+"""Bending actuator (geometry/actuator.py, cases/bending/): geometry against hand computation,
+bad dimensions, and coarse physics checks of the free-bending and block-force scenes."""
+
+import json
+
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem
+from mpi4py import MPI
+
+from fem.run import run_scene
+from geometry import GeometryError, builder, create_mesh
+
+from conftest import cli
+from helpers import variant
+
+PROFILES = {"8-10-16": 10.0, "8-14-16": 14.0}
+
+
+def areas(wc, wf, wo, ts, tf):
+    """Cross-section areas (mm^2) of the tagged volumes, full section."""
+    return {"inner": (wf - 2 * tf) ** 2 - wc ** 2, "fiber": wf ** 2 - (wf - 2 * tf) ** 2,
+            "scl": wo * ts, "outer": wo ** 2 - wf ** 2 - wo * ts}
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+@pytest.mark.parametrize("half", [True, False])
+def test_tagged_volumes_match_cross_sections(profile, half):
+    wf = PROFILES[profile]
+    dims = {"wc_mm": 8.0, "wf_mm": wf, "wo_mm": 16.0, "length_mm": 100.0, "cap_mm": 5.0,
+            "scl_thickness_mm": 1.0, "fiber_layer_mm": 0.5, "half": half}
+    mesh, ct, ft, tags = create_mesh("actuator", dims, 4.0, 1)
+    dx = ufl.Measure("dx", domain=mesh, subdomain_data=ct)
+    ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft)
+    f = 0.5 if half else 1.0
+    expect = {k: f * a * 100.0 for k, a in areas(8.0, wf, 16.0, 1.0, 0.5).items()}
+    expect["cap"] = f * 16.0 ** 2 * 5.0
+    assert set(tags.cells) == set(expect)
+    for name, v in expect.items():
+        got = MPI.COMM_WORLD.allreduce(fem.assemble_scalar(fem.form(1.0 * dx(tags.cells[name]))))
+        assert got == pytest.approx(v, rel=1e-10), name
+    wanted = {"cavity", "base", "tip", "bottom", "tip_bottom", "top", "side"} | ({"sym"} if half else set())
+    assert set(tags.facets) == wanted
+    # channel walls + its end under the cap: 4 walls of 8 x 100 and the 8 x 8 end
+    cavity = MPI.COMM_WORLD.allreduce(fem.assemble_scalar(fem.form(1.0 * ds(tags.facets["cavity"]))))
+    assert cavity == pytest.approx(f * (4 * 8.0 * 100.0 + 64.0), rel=1e-10)
+
+
+@pytest.mark.parametrize("dims, needle", [
+    ({"wc_mm": 10.0, "wf_mm": 10.0}, "wf_mm = 10.0 must exceed wc_mm"),
+    ({"wf_mm": 16.0, "wo_mm": 16.0}, "wo_mm = 16.0 must exceed wf_mm"),
+    ({"fiber_layer_mm": 1.0}, "fiber_layer_mm = 1.0 does not fit"),
+    ({"wf_mm": 14.0, "scl_thickness_mm": 1.5}, "scl_thickness_mm = 1.5"),
+    ({"length_mm": -5.0}, "length_mm"),
+])
+def test_bad_actuator_dimensions(dims, needle):
+    with pytest.raises(GeometryError, match=needle):
+        builder("actuator").validate(**dims)
+
+
+def test_bad_dimension_in_a_scene_is_one_line(tmp_path):
+    text = open("cases/bending/base_free.toml").read()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("wf_mm = 10.0", "wf_mm = 7.0"))
+    proc = cli("run", str(bad), "--out", str(tmp_path / "r"))
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0
+    assert "wf_mm = 7.0 must exceed wc_mm" in proc.stderr and not (tmp_path / "r").exists()
+
+
+def test_hoop_fiber_direction_is_tangent_to_the_square():
+    from fem.fibers import fiber_direction
+
+    mesh, ct, ft, tags = create_mesh("actuator", {"half": True}, 4.0, 1)
+    x = ufl.SpatialCoordinate(mesh)
+    a0 = fiber_direction("square_hoop_x", x, 0.0, {"wo_mm": 16.0})
+    pts = np.array([[50.0, 8.0 + 4.75, 1.0], [50.0, 8.0 + 1.0, 4.75], [50.0, 8.0 - 4.75, 2.0]])
+    expect = np.array([[0, 0, 1], [0, 1, 0], [0, 0, 1]], dtype=float)  # top: z, side: y, bottom: z
+    V = fem.VectorFunctionSpace(mesh, ("DG", 0))
+    f = fem.Function(V)
+    f.interpolate(fem.Expression(a0, V.element.interpolation_points()))
+    from dolfinx import geometry as dgeo
+
+    tree = dgeo.BoundingBoxTree(mesh, 3)
+    for p, e in zip(pts, expect):
+        cells = dgeo.compute_colliding_cells(mesh, dgeo.compute_collisions(tree, p), p)
+        cell = cells.links(0)[:1] if hasattr(cells, "links") else np.asarray(cells)[:1]
+        np.testing.assert_allclose(f.eval(p, cell), e, atol=1e-12)
+
+
+def coarse(name, p_kPa, **edits):
+    def edit(d):
+        d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, p_kPa]]
+        d["fidelity"]["fast"].update(mesh_size_mm=4.0, dt_initial=0.25, dt_max=0.5)
+        d["geometry"].update(axial_size_factor=3.0)
+        for k, v in edits.items():
+            d["geometry"][k] = v
+        if not d["geometry"].get("half", True):  # the full model has no symmetry plane
+            d["bc"] = [b for b in d["bc"] if b.get("name") != "symmetry"]
+    return variant(f"bending/{name}", edit=edit)
+
+
+def run(scene, tmp_path, name):
+    return run_scene(scene, out=tmp_path / name, quiet=True, fields=False, render=False)
+
+
+@pytest.mark.slow
+def test_coarse_free_bending_bends_toward_the_scl_and_8_14_16_bends_more(tmp_path):
+    a = run(coarse("8-10-16_dragon_skin_10_free", 20.0), tmp_path, "a")
+    b = run(coarse("8-14-16_dragon_skin_10_free", 20.0), tmp_path, "b")
+    assert a.status == b.status == "completed"
+    ang_a, ang_b = a.steps[-1]["tip_angle_deg"], b.steps[-1]["tip_angle_deg"]
+    assert ang_a > 2.0 and a.steps[-1]["tip_uy_mm"] < 0  # the tip goes down, toward the SCL
+    assert ang_b > 1.2 * ang_a  # inner compression: the wider fiber wall bends more
+
+
+@pytest.mark.slow
+def test_half_and_full_model_agree(tmp_path):
+    half = run(coarse("8-10-16_dragon_skin_10_free", 15.0), tmp_path, "h").steps[-1]["tip_angle_deg"]
+    full = run(coarse("8-10-16_dragon_skin_10_free", 15.0, half=False), tmp_path, "f")
+    assert full.status == "completed"
+    assert full.steps[-1]["tip_angle_deg"] == pytest.approx(half, rel=1e-2)
+
+
+@pytest.mark.slow
+def test_coarse_block_force_pushes_and_deflects(tmp_path):
+    s = run(coarse("8-10-16_dragon_skin_10_block", 20.0), tmp_path, "blk")
+    assert s.status == "completed"
+    last = s.steps[-1]
+    assert last["block_force_N"] > 0.05 and last["max_deflection_mm"] > 0.05
+    forces = [r["block_force_N"] for r in s.steps]
+    assert all(f2 > f1 for f1, f2 in zip(forces, forces[1:]))  # grows with pressure
+    line = (s.folder / "max_deflection_mm_line.csv").read_text().splitlines()
+    assert line[0].startswith("step,t,X_mm") and len(line) > 10
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_free_bending_one_and_two_ranks_agree(tmp_path):
+    import os
+
+    scene = tmp_path / "s.toml"
+    base = os.path.abspath("cases/bending/8-10-16_dragon_skin_10_free.toml")
+    scene.write_text(f'[scene]\nextends = "{base}"\nname = "np_check"\n'
+                     '\n[fidelity.fast]\nmesh_size_mm = 4.0\ndt_initial = 0.25\ndt_max = 0.5\n'
+                     '\n[geometry]\naxial_size_factor = 3.0\n'
+                     '\n[[pressure]]\nsurfaces = ["cavity"]\nunit = "kPa"\npath = [[0.0, 0.0], [1.0, 10.0]]\n')
+    out = {}
+    for ranks in (1, 2):
+        proc = cli("run", str(scene), "--out", str(tmp_path / f"np{ranks}"), "--no-render", "--quiet", ranks=ranks)
+        assert proc.returncode == 0, proc.stderr
+        out[ranks] = json.loads((tmp_path / f"np{ranks}" / "history.json").read_text())["steps"][-1]
+    assert out[1]["tip_angle_deg"] == pytest.approx(out[2]["tip_angle_deg"], rel=1e-6)
