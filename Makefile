@@ -4,7 +4,7 @@
 PYTHON   := .venv/bin/python
 DEB_PKGS := python3-dolfinx python3-gmsh python3-mpi4py python3-petsc4py python3-venv openmpi-bin \
             libopenblas0-pthread python3-scipy
-CASE     ?= tube_neohooke
+CASE     ?= bending/8-10-16_dragon_skin_10_free
 FIDELITY ?= fast
 NP       ?= 2
 SUDO     := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
@@ -42,6 +42,7 @@ test-mpi: setup
 bench: setup
 	$(PYTHON) -m fem.bench --np $(NP)
 	$(PYTHON) -m analytic.bench
+	$(PYTHON) -m studies.bench_bending --np $(NP)
 
 compare: setup
 	$(PYTHON) -m analytic.compare

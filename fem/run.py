@@ -73,6 +73,8 @@ def run_scene(
     ref = scene.reference
     if ref is not None and ref.kind not in ("radial_tube", "radial_sphere"):
         raise SceneError(f"scene.reference.kind: '{ref.kind}' must be radial_tube or radial_sphere")
+    if ref is not None and len(materials) != 1:
+        raise SceneError("scene.reference: the radial reference needs a single-material wall")
     ncells = comm.allreduce(mesh.topology.index_map(3).size_local, op=MPI.SUM)
     _say(comm, quiet, f"{scene.name} [{fid_name}]: {ncells} cells, {mech.dofs} DOFs, P{fid.degree}, "
                       f"{comm.size} rank(s)")

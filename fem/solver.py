@@ -64,23 +64,23 @@ def base_petsc_options(spec: SolverSpec) -> dict[str, Any]:
 
 
 def rigid_body_modes(V: fem.FunctionSpace) -> PETSc.NullSpace:
-    """Six rigid-body modes of a 3D vector space, orthonormalized, for GAMG."""
-    x = V.tabulate_dof_coordinates()
-    bs = V.dofmap.index_map_bs
-    n = V.dofmap.index_map.size_local
-    vecs = [fpetsc.create_vector(fem.form(ufl.inner(ufl.TestFunction(V), ufl.as_vector((0, 0, 0))) * ufl.dx))
-            for _ in range(6)]
-    arrays = [v.array for v in vecs]
-    for c in range(3):
-        arrays[c][c::bs] = 1.0
-    xx = x[:n]
-    arrays[3][0::bs], arrays[3][1::bs] = -xx[:, 1], xx[:, 0]
-    arrays[4][1::bs], arrays[4][2::bs] = -xx[:, 2], xx[:, 1]
-    arrays[5][0::bs], arrays[5][2::bs] = xx[:, 2], -xx[:, 0]
-    for v, a in zip(vecs, arrays):
-        v.setArray(a)
+    """Six rigid-body modes (3 translations, 3 rotations) of a 3D vector space, orthonormalized,
+    the near-nullspace GAMG needs to coarsen elasticity well."""
+    from contextlib import ExitStack
+
     from dolfinx import la
 
+    index_map, bs = V.dofmap.index_map, V.dofmap.index_map_bs
+    vecs = [la.create_petsc_vector(index_map, bs) for _ in range(6)]
+    with ExitStack() as stack:
+        basis = [np.asarray(stack.enter_context(v.localForm())) for v in vecs]
+        dofs = [V.sub(i).dofmap.list.array for i in range(3)]
+        x = V.tabulate_dof_coordinates()[V.dofmap.list.array]
+        for i in range(3):
+            basis[i][dofs[i]] = 1.0
+        basis[3][dofs[0]], basis[3][dofs[1]] = -x[:, 1], x[:, 0]
+        basis[4][dofs[0]], basis[4][dofs[2]] = x[:, 2], -x[:, 0]
+        basis[5][dofs[2]], basis[5][dofs[1]] = x[:, 1], -x[:, 2]
     la.orthonormalize(vecs)
     return PETSc.NullSpace().create(vectors=vecs, comm=V.mesh.comm)
 

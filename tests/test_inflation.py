@@ -92,3 +92,12 @@ def test_unconverged_ramp_is_reported_not_written_as_result(tmp_path):
     assert 45.0 < p_last < 70.0
     assert (s.folder / "INCOMPLETE").exists()
     assert all(r["newton_iterations"] < scene.solver.max_it for r in s.steps)
+
+
+def test_iterative_solver_gives_the_direct_answer(tmp_path):
+    """GMRES + GAMG with the rigid-body near-nullspace (scene: solver.linear = "gamg")."""
+    def gamg(d):
+        d["solver"] = {"linear": "gamg"}
+    direct = run(variant("tube_neohooke"), tmp_path, "lu").steps
+    iterative = run(variant("tube_neohooke", edit=gamg), tmp_path, "gamg").steps
+    assert iterative[-1]["inner_radius_mm"] == pytest.approx(direct[-1]["inner_radius_mm"], rel=1e-7)

@@ -26,8 +26,7 @@ def test_one_and_two_ranks_agree(case, tmp_path):
 @pytest.mark.mpi
 def test_bad_input_under_mpi_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text((tmp_path.parent / "x").name and open("cases/tube_neohooke.toml").read().replace(
-        "outer_radius_mm = 20.0", "outer_radius_mm = 5.0"))
+    bad.write_text(open("cases/tube_neohooke.toml").read().replace("outer_radius_mm = 20.0", "outer_radius_mm = 5.0"))
     proc = cli("run", str(bad), "--out", str(tmp_path / "r"), ranks=2)
     assert proc.returncode == 2
     assert proc.stderr.count("error: ") == 1

@@ -1,0 +1,1 @@
+"""Post-processing tools shared by the studies."""
