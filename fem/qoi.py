@@ -123,6 +123,24 @@ def _reaction(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]
     return value
 
 
+def _cavity_volume(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
+    """Enclosed volume (mm^3, times ``scale``) of the cavity bounded by a wall surface.
+
+    Divergence theorem on the cavity, V = (1/d) int x . n_c da with n_c the cavity's outward
+    normal (the solid's inward one) and d the number of ``axes`` summed: 'xyz' for a closed
+    cavity, 'xy' for a cavity between two planes z = const (then the walls give the
+    cross-section area times the height).  Symmetry planes through the origin add nothing
+    (x . n = 0 on them), so a cut model needs only ``scale``.  In the reference configuration:
+    x = X + u, n da = J F^-T N dA."""
+    ds = mech.ds(_surface(mech, spec, where))
+    axes = _axes(spec, where)
+    x = ufl.SpatialCoordinate(mech.mesh) + mech.u
+    n = ufl.det(mech.F) * ufl.inv(mech.F).T * ufl.FacetNormal(mech.mesh)
+    form = fem.form(-sum(x[i] * n[i] for i in axes) / len(axes) * ds)
+    comm = mech.mesh.comm
+    return lambda: spec.scale * comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+
+
 class LineDeflection:
     """Deformed positions of the nodes on a named line (the neutral line of a beam-like
     actuator): records every converged curve and returns the largest |u| normal to the line
@@ -152,7 +170,7 @@ class LineDeflection:
 
 KINDS = {"mean_radius": _mean_radius, "mean_displacement": _mean_displacement,
          "max_displacement": _max_displacement, "pressure": _pressure, "tip_angle": _tip_angle,
-         "reaction": _reaction, "line_deflection": LineDeflection}
+         "reaction": _reaction, "line_deflection": LineDeflection, "cavity_volume": _cavity_volume}
 
 
 def build_qois(mech: Mechanics) -> dict[str, Callable[[], float]]:

@@ -162,7 +162,7 @@ def run_scene(
 
 
 def _unit_from_name(name: str) -> str:
-    for suffix in ("mm", "kPa", "MPa", "deg", "N", "mL", "mmHg"):
+    for suffix in ("mm", "mm3", "kPa", "MPa", "deg", "N", "mL", "mmHg"):
         if name.endswith("_" + suffix):
             return suffix
     return ""

@@ -41,7 +41,8 @@ def run_case(scene: Path, out: Path, fidelity: str, ranks: int) -> dict[str, Any
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     rec: dict[str, Any] = {"scene": str(scene), "exit_code": proc.returncode, "wall_s": time.perf_counter() - t0}
     if proc.returncode not in (0, 3):
-        rec["error"] = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        lines = proc.stderr.strip().splitlines()
+        rec["error"] = next((ln for ln in lines if ln.startswith("error:")), lines[-1] if lines else "?")
         return rec
     side = json.loads((out / "sidecar.json").read_text())
     rec.update(status=side["status"], message=side["message"], dofs=side["mesh"]["dofs"],
@@ -164,11 +165,11 @@ def sensitivity_variants(base: Path, out: Path) -> dict[str, Path]:
     p = preset("dragon_skin_10")
     stiffer = {"law": "power_law", "a_kPa": 1.2 * p["a_kPa"], "b": p["b"], "c_kPa": 1.2 * p["c_kPa"], "d": p["d"]}
     changes = {
-        "length_+20%": "[geometry]\nlength_mm = 120.0\n",
-        "scl_E_+20%": "[materials.scl]\nfibers = [{ E_MPa = 120.0, direction = \"x\", tension_only = false },"
+        "length_plus20pct": "[geometry]\nlength_mm = 120.0\n",
+        "scl_E_plus20pct": "[materials.scl]\nfibers = [{ E_MPa = 120.0, direction = \"x\", tension_only = false },"
                       " { E_MPa = 120.0, direction = \"z\", tension_only = false }]\n",
-        "fiber_E_+20%": "[materials.fiber]\nfibers = [{ E_MPa = 120.0, direction = \"square_hoop_x\" }]\n",
-        "silicone_a_c_+20%": "".join(
+        "fiber_E_plus20pct": "[materials.fiber]\nfibers = [{ E_MPa = 120.0, direction = \"square_hoop_x\" }]\n",
+        "silicone_a_c_plus20pct": "".join(
             f"[materials.{r}]\npreset = \"\"\nlaw = \"power_law\"\n" + "".join(
                 f"{k} = {v}\n" for k, v in stiffer.items() if k != "law") for r in ("inner", "outer", "fiber", "scl")),
     }
@@ -226,7 +227,7 @@ def sensitivity(args: argparse.Namespace) -> None:
     ref_rec = next(r for r in ref if r["profile"] == "8-10-16" and r["material"] == "dragon_skin_10")
     rows = [{"change": "reference", "p180_kPa": ref_rec["p180_kPa"],
              "block_force_N_at_75kPa": _force_at(args.out / "8-10-16_dragon_skin_10_block", 75.0)}]
-    for name in ("length_+20%", "scl_E_+20%", "fiber_E_+20%", "silicone_a_c_+20%"):
+    for name in ("length_plus20pct", "scl_E_plus20pct", "fiber_E_plus20pct", "silicone_a_c_plus20pct"):
         free = run_case(files[f"{name}_free"], args.out / "sensitivity" / f"{name}_free", args.fidelity, args.np)
         block = run_case(files[f"{name}_block"], args.out / "sensitivity" / f"{name}_block", args.fidelity, args.np)
         p180 = None

@@ -101,3 +101,12 @@ def test_iterative_solver_gives_the_direct_answer(tmp_path):
     direct = run(variant("tube_neohooke"), tmp_path, "lu").steps
     iterative = run(variant("tube_neohooke", edit=gamg), tmp_path, "gamg").steps
     assert iterative[-1]["inner_radius_mm"] == pytest.approx(direct[-1]["inner_radius_mm"], rel=1e-7)
+
+
+@pytest.mark.slow
+def test_sphere_cavity_volume_matches_the_radial_solution(tmp_path):
+    """V = (4/3) pi r_a^3 with r_a from the exact 1D solution; the octant's volume times 8."""
+    s = run(variant("sphere_neohooke"), tmp_path)
+    for r in s.steps:
+        exact = 4.0 / 3.0 * np.pi * r["reference_inner_radius_mm"] ** 3
+        assert r["cavity_volume_mm3"] == pytest.approx(exact, rel=3 * FAST)
