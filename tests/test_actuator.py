@@ -88,10 +88,10 @@ def test_hoop_fiber_direction_is_tangent_to_the_square():
         np.testing.assert_allclose(f.eval(p, cell), e, atol=1e-12)
 
 
-def coarse(name, p_kPa, **edits):
+def coarse(name, p_kPa, mesh_size_mm=4.0, **edits):
     def edit(d):
         d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, p_kPa]]
-        d["fidelity"]["fast"].update(mesh_size_mm=4.0, dt_initial=0.25, dt_max=0.5)
+        d["fidelity"]["fast"].update(mesh_size_mm=mesh_size_mm, dt_initial=0.25, dt_max=0.5)
         d["geometry"].update(axial_size_factor=3.0)
         for k, v in edits.items():
             d["geometry"][k] = v
@@ -106,18 +106,24 @@ def run(scene, tmp_path, name):
 
 @pytest.mark.slow
 def test_coarse_free_bending_bends_toward_the_scl_and_8_14_16_bends_more(tmp_path):
-    a = run(coarse("8-10-16_dragon_skin_10_free", 20.0), tmp_path, "a")
-    b = run(coarse("8-14-16_dragon_skin_10_free", 20.0), tmp_path, "b")
+    """EcoFlex at 20 kPa (~40 deg).  The fast runs of make bending show the inner-compression
+    gap opening with pressure: Dragon Skin 10 at 20 / 40 / 60 kPa bends 2 / 31 / 54 % more as
+    8-14-16, EcoFlex at 20 kPa 37 % more; the test asks for 20 %."""
+    a = run(coarse("8-10-16_ecoflex_0030_free", 20.0), tmp_path, "a")
+    b = run(coarse("8-14-16_ecoflex_0030_free", 20.0), tmp_path, "b")
     assert a.status == b.status == "completed"
     ang_a, ang_b = a.steps[-1]["tip_angle_deg"], b.steps[-1]["tip_angle_deg"]
-    assert ang_a > 2.0 and a.steps[-1]["tip_uy_mm"] < 0  # the tip goes down, toward the SCL
+    assert ang_a > 20.0 and a.steps[-1]["tip_uy_mm"] < 0  # the tip goes down, toward the SCL
     assert ang_b > 1.2 * ang_a  # inner compression: the wider fiber wall bends more
 
 
 @pytest.mark.slow
 def test_half_and_full_model_agree(tmp_path):
-    half = run(coarse("8-10-16_dragon_skin_10_free", 15.0), tmp_path, "h").steps[-1]["tip_angle_deg"]
-    full = run(coarse("8-10-16_dragon_skin_10_free", 15.0, half=False), tmp_path, "f")
+    """Within 1 %.  The two meshes are not mirror images (the transfinite tets split each hex
+    cell in one fixed orientation), so they agree to discretization error: measured 1.09 % at
+    4 mm and 0.80 % at 3 mm; the test runs 3 mm."""
+    half = run(coarse("8-10-16_dragon_skin_10_free", 15.0, 3.0), tmp_path, "h").steps[-1]["tip_angle_deg"]
+    full = run(coarse("8-10-16_dragon_skin_10_free", 15.0, 3.0, half=False), tmp_path, "f")
     assert full.status == "completed"
     assert full.steps[-1]["tip_angle_deg"] == pytest.approx(half, rel=1e-2)
 
