@@ -58,6 +58,15 @@ class Fidelity:
             _fail(f"{where}.degree", f"{self.degree} must be 1 or 2")
         if not 1 <= self.quadrature_degree <= 8:
             _fail(f"{where}.quadrature_degree", f"{self.quadrature_degree} must be in 1..8")
+        import basix
+
+        _, weights = basix.make_quadrature(basix.CellType.tetrahedron, self.quadrature_degree)
+        if weights.min() < 0:
+            # basix 0.5's degree-3 rule is Keast's 5-point rule, weight -2/15 at the centroid:
+            # the discrete energy is then no longer a positive sum, and Newton fails on it
+            # (measured: the bending actuator's first 2.5 kPa step never converged).
+            _fail(f"{where}.quadrature_degree", f"{self.quadrature_degree}: this tetrahedron rule has a negative "
+                                                "weight, which makes the discrete energy indefinite; use 2 or 4")
         if self.geometry_order not in (1, 2):
             _fail(f"{where}.geometry_order", f"{self.geometry_order} must be 1 or 2")
         for name in ("dt_initial", "dt_min", "dt_max"):

@@ -47,6 +47,10 @@ def main(argv: list[str] | None = None) -> int:
                             "qoi": "p180_kPa" if kind == "free" else "block_force_N_at_75kPa",
                             "value": qoi(kind, hist) if hist else None})
             print(json.dumps(records[-1]), flush=True)
+    old = args.out / "bending.json"
+    if old.exists():  # keep the records of fidelities not run this time
+        ran = {(r["scene"], r["fidelity"]) for r in records}
+        records = [r for r in json.loads(old.read_text()) if (r["scene"], r["fidelity"]) not in ran] + records
     for r in records:
         ref = next((x for x in records if x["scene"] == r["scene"] and x["fidelity"] == "accurate"), None)
         r["refined_value"] = ref["value"] if ref else None

@@ -16,6 +16,13 @@ def scene_data(name: str) -> dict[str, Any]:
     return load_scene_data(ROOT / "cases" / f"{name}.toml")[0]
 
 
+def run(scene: Scene, tmp_path: Path, name: str = "run", **kw: Any):
+    """Run a scene in-process into tmp_path/name, quietly, without fields or render."""
+    from fem.run import run_scene
+
+    return run_scene(scene, out=tmp_path / name, quiet=True, fields=False, render=False, **kw)
+
+
 def variant(name: str, edit=None, **fidelity: Any) -> Scene:
     """The scene ``name`` after ``edit(data)``, with its default fidelity's fields replaced."""
     data = scene_data(name)

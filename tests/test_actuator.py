@@ -9,11 +9,10 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from fem.run import run_scene
 from geometry import GeometryError, builder, create_mesh
 
 from conftest import cli
-from helpers import variant
+from helpers import run, variant
 
 PROFILES = {"8-10-16": 10.0, "8-14-16": 14.0}
 
@@ -98,10 +97,6 @@ def coarse(name, p_kPa, mesh_size_mm=4.0, **edits):
         if not d["geometry"].get("half", True):  # the full model has no symmetry plane
             d["bc"] = [b for b in d["bc"] if b.get("name") != "symmetry"]
     return variant(f"bending/{name}", edit=edit)
-
-
-def run(scene, tmp_path, name):
-    return run_scene(scene, out=tmp_path / name, quiet=True, fields=False, render=False)
 
 
 @pytest.mark.slow

@@ -7,15 +7,9 @@ Bounds (solver-core issue): inner-radius stretch within 0.5 % at fast, 0.05 % at
 import numpy as np
 import pytest
 
-from fem.run import run_scene
-
-from helpers import variant
+from helpers import run, variant
 
 FAST, ACCURATE = 5e-3, 5e-4
-
-
-def run(scene, tmp_path, name="run", **kw):
-    return run_scene(scene, out=tmp_path / name, quiet=True, fields=False, render=False, **kw)
 
 
 @pytest.mark.parametrize("case", ["tube_neohooke", "tube_yeoh", "tube_fiber"])

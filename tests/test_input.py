@@ -33,6 +33,8 @@ CASES = {
     "unknown_law": (lambda t: t.replace('law = "neo_hookean"', 'law = "mooney"'), "unknown material law 'mooney'"),
     "bad_mesh_size": (lambda t: t.replace("mesh_size_mm = 1.6", "mesh_size_mm = -1.0"),
                       "scene.fidelity.fast.mesh_size_mm"),
+    "negative_weight_quadrature": (lambda t: t.replace("quadrature_degree = 4", "quadrature_degree = 3", 1),
+                                   "negative weight"),
     "bad_unit": (lambda t: t.replace('unit = "kPa"', 'unit = "bar"'), "scene.pressure[0].unit"),
     "unknown_surface": (lambda t: t.replace('surfaces = ["inner"]', 'surfaces = ["lumen"]'), "no surface 'lumen'"),
     "wrong_type": (lambda t: t.replace("inner_radius_mm = 10.0", 'inner_radius_mm = "ten"'),
