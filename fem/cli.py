@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from pathlib import Path
 
@@ -62,6 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger().addFilter(lambda record: record.levelno >= logging.WARNING)
 
     rank0 = MPI.COMM_WORLD.rank == 0
+    # A terminated run (Ctrl-C, a job scheduler's SIGTERM) unwinds like an error, so its
+    # partial result folder is removed instead of being left behind.
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     try:
         if args.cmd == "run":
             from .run import run_scene
