@@ -26,9 +26,14 @@ from .fibers import fiber_direction
 from .scene import COMPONENTS, Fidelity, ResolvedMaterial, Scene, resolve_material
 
 
+def deformed_area_normal(F, N):
+    """Nanson's formula: n da = J F^-T N dA, the deformed area-weighted normal."""
+    return ufl.det(F) * ufl.inv(F).T * N
+
+
 def follower_pressure(p: fem.Constant, F, N, v, ds):
     """Virtual work of a pressure p that follows the deformed surface: p J F^-T N . v."""
-    return p * ufl.det(F) * ufl.dot(ufl.inv(F).T * N, v) * ds
+    return p * ufl.dot(deformed_area_normal(F, N), v) * ds
 
 
 @dataclass

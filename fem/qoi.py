@@ -16,7 +16,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from .errors import SceneError
-from .problem import Mechanics
+from .problem import Mechanics, deformed_area_normal
 from .scene import COMPONENTS, QoISpec
 
 
@@ -24,6 +24,12 @@ def _surface(mech: Mechanics, spec: QoISpec, where: str) -> int:
     if spec.surface not in mech.facet_names:
         raise SceneError(f"{where}.surface: no surface '{spec.surface}' (geometry has {', '.join(mech.facet_names)})")
     return mech.facet_names[spec.surface]
+
+
+def _single_axis(spec: QoISpec, where: str) -> int:
+    if len(spec.axes) != 1 or spec.axes not in COMPONENTS:
+        raise SceneError(f"{where}.axes: '{spec.axes}' must be exactly one of x, y, z for {spec.kind}")
+    return COMPONENTS[spec.axes]
 
 
 def _axes(spec: QoISpec, where: str) -> list[int]:
@@ -46,9 +52,7 @@ def _mean_radius(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], flo
 
 def _mean_displacement(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
     ds = mech.ds(_surface(mech, spec, where))
-    (i,) = _axes(spec, where) if len(spec.axes) == 1 else (None,)
-    if i is None:
-        raise SceneError(f"{where}.axes: mean_displacement needs exactly one axis")
+    i = _single_axis(spec, where)
     num, den = fem.form(mech.u[i] * ds), fem.form(1.0 * ds)
     comm = mech.mesh.comm
     area = comm.allreduce(fem.assemble_scalar(den), op=MPI.SUM)
@@ -84,7 +88,7 @@ def _tip_angle(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float
     additive over ranks; the angle is unwrapped step to step so it can pass 180 degrees."""
     ds = mech.ds(_surface(mech, spec, where))
     N = ufl.FacetNormal(mech.mesh)
-    n = ufl.det(mech.F) * ufl.inv(mech.F).T * N
+    n = deformed_area_normal(mech.F, N)
     forms = [fem.form(n[i] * ds) for i in (0, 1)]
     comm = mech.mesh.comm
     state = {"prev": 0.0}
@@ -103,8 +107,8 @@ def _reaction(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]
     """Force (N) that a Dirichlet condition exerts on the solid along one axis, times ``scale``.
 
     At a constrained dof the residual R = f_int - f_ext is exactly the constraint force."""
-    (comp,) = spec.axes if len(spec.axes) == 1 else (None,)
-    key = (spec.bc, comp)
+    _single_axis(spec, where)
+    key = (spec.bc, spec.axes)
     if key not in mech.bc_dofs:
         raise SceneError(f"{where}.bc: no [[bc]] named '{spec.bc}' fixing '{spec.axes}'")
     owned = mech.V.dofmap.index_map.size_local * mech.V.dofmap.index_map_bs
@@ -135,7 +139,7 @@ def _cavity_volume(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], f
     ds = mech.ds(_surface(mech, spec, where))
     axes = _axes(spec, where)
     x = ufl.SpatialCoordinate(mech.mesh) + mech.u
-    n = ufl.det(mech.F) * ufl.inv(mech.F).T * ufl.FacetNormal(mech.mesh)
+    n = deformed_area_normal(mech.F, ufl.FacetNormal(mech.mesh))
     form = fem.form(-sum(x[i] * n[i] for i in axes) / len(axes) * ds)
     comm = mech.mesh.comm
     return lambda: spec.scale * comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
@@ -147,8 +151,7 @@ class LineDeflection:
     along ``axes`` (one axis, e.g. 'y')."""
 
     def __init__(self, mech: Mechanics, spec: QoISpec, where: str) -> None:
-        if len(spec.axes) != 1:
-            raise SceneError(f"{where}.axes: line_deflection needs exactly one axis")
+        axis = _single_axis(spec, where)
         from .problem import line_marker
 
         marker = line_marker(f"{where}.line", spec.line, mech)
@@ -156,7 +159,7 @@ class LineDeflection:
         n_owned = mech.V.dofmap.index_map.size_local
         self.nodes = np.flatnonzero(marker(X[:n_owned].T))
         self.X = X[self.nodes]
-        self.u, self.axis, self.comm = mech.u, COMPONENTS[spec.axes], mech.mesh.comm
+        self.u, self.axis, self.comm = mech.u, axis, mech.mesh.comm
         self.curves: list[np.ndarray] = []
 
     def __call__(self) -> float:
