@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi bench compare bending lint clean
+.PHONY: setup case test test-fast test-mpi bench compare bending cuff lint clean
 
 setup: .venv/.setup-done
 
@@ -52,6 +52,11 @@ compare: setup
 bending: setup
 	$(PYTHON) -m studies.bending --fidelity $(FIDELITY) --np $(NP) --sensitivity
 	$(PYTHON) -m analytic.compare
+
+# The compression-cuff study: cycles of one chamber and of the six-chamber cuff (Models A, B)
+# for the three Yeoh silicones, reduced-vs-full, volume control, leg contact.
+cuff: setup
+	$(PYTHON) -m studies.cuff --np $(NP)
 
 lint: setup
 	$(PYTHON) -m ruff check .

@@ -125,6 +125,29 @@ class ResultFolder:
                 for row in c:
                     w.writerow([i, t, *(f"{v:.6g}" for v in row)])
 
+    def write_contact_field(self, mech: Mechanics) -> dict[str, float]:
+        """contact_pressure.csv: every node of the contact surface at the current state, reference
+        and deformed position (mm), gap to the obstacle (mm, > 0 = penetration) and the contact
+        pressure k <g>_+ (kPa, per reference area).  Returns the peak and the node count."""
+        c = mech.contact
+        fdim = mech.mesh.topology.dim - 1
+        mech.mesh.topology.create_connectivity(fdim, fdim + 1)
+        nodes = fem.locate_dofs_topological(mech.V, fdim, mech.facet_tags.find(mech.facet_names[c.spec.surface]))
+        nodes = nodes[nodes < mech.V.dofmap.index_map.size_local]
+        X = mech.V.tabulate_dof_coordinates()[nodes]
+        x = X + mech.u.x.array.reshape(-1, 3)[nodes]
+        g = x[:, c.axis] - c.plane
+        data = self.comm.gather(np.hstack([X, x, g[:, None], 1e3 * c.spec.penalty_MPa_per_mm *
+                                           np.maximum(g, 0.0)[:, None]]), root=0)
+        if self.comm.rank != 0:
+            return {}
+        rows = np.vstack(data)
+        with (self.path / "contact_pressure.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["X_mm", "Y_mm", "Z_mm", "x_mm", "y_mm", "z_mm", "gap_mm", "contact_pressure_kPa"])
+            w.writerows([[f"{v:.8g}" for v in r] for r in rows])
+        return {"nodes": len(rows), "peak_kPa": float(rows[:, 7].max())}
+
     def write_json(self, name: str, data: dict[str, Any]) -> None:
         if self.comm.rank == 0:
             (self.path / name).write_text(json.dumps(data, indent=1, default=_jsonable))

@@ -17,6 +17,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 from dolfinx import mesh as dmesh
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from materials.energy import strain_energy
@@ -34,6 +35,45 @@ def deformed_area_normal(F, N):
 def follower_pressure(p: fem.Constant, F, N, v, ds):
     """Virtual work of a pressure p that follows the deformed surface: p J F^-T N . v."""
     return p * ufl.dot(deformed_area_normal(F, N), v) * ds
+
+
+def cavity_volume_form(u, F, N, ds, axes: tuple[int, ...] = (0, 1, 2)):
+    """Enclosed volume of the cavity a wall surface bounds (divergence theorem on the cavity):
+    V = (1/d) int x . n_c da, with n_c = -n the cavity's outward normal, x = X + u and
+    n da = J F^-T N dA.  Symmetry planes through the origin contribute x . n = 0, so a cut
+    cavity needs no closing faces; d = len(axes) components of x are summed."""
+    x = ufl.SpatialCoordinate(u.function_space.mesh) + u
+    n = deformed_area_normal(F, N)
+    return -sum(x[i] * n[i] for i in axes) / len(axes) * ds
+
+
+@dataclass
+class VolumeControl:
+    """The volume-controlled cavity: its pressure p (MPa, a global unknown, held in a Constant
+    that the residual already uses), the load vector dR/dp, the volume and its derivative."""
+
+    p: fem.Constant
+    spec: object
+    dR_dp: ufl.Form
+    volume: ufl.Form
+    dvolume: ufl.Form
+    V0_mm3: float = 0.0  # model cavity at u = 0
+    target_mm3: float = 0.0
+
+    def set_target(self, t: float) -> None:
+        self.target_mm3 = self.V0_mm3 + self.spec.added_volume_mm3(t) / self.spec.volume_scale
+
+
+@dataclass
+class Contact:
+    """Penalty contact with a rigid plane x_axis = plane: penetration g = x_axis - plane."""
+
+    spec: object
+    axis: int
+    plane: float
+    penetration: ufl.core.expr.Expr
+    ds: ufl.Measure
+    deformed_area: ufl.core.expr.Expr  # |J F^-T N|, da / dA
 
 
 @dataclass
@@ -58,10 +98,17 @@ class Mechanics:
     fidelity: Fidelity
     bc_dofs: dict[tuple[str, str], np.ndarray]
     lines: dict[str, dict[str, float]]
+    volume_control: VolumeControl | None = None
+    contact: Contact | None = None
 
     def set_load(self, t: float) -> None:
+        """Prescribed pressures take their value at t; a volume-controlled cavity its target
+        volume (its pressure is solved for)."""
         for const, spec in self.pressures:
-            const.value = spec.value_MPa(t)
+            if spec.control == "pressure":
+                const.value = spec.value_MPa(t)
+        if self.volume_control is not None:
+            self.volume_control.set_target(t)
 
     def pressure_MPa(self) -> list[float]:
         return [float(c.value) for c, _ in self.pressures]
@@ -131,11 +178,34 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     R = ufl.derivative(Pi, u, v)
     N = ufl.FacetNormal(mesh)
     pressures = []
+    volume_control = None
     for i, spec in enumerate(scene.pressures):
         p = fem.Constant(mesh, PETSc.ScalarType(0.0))
-        for fid in facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces):
-            R = R + follower_pressure(p, F, N, v, ds(fid))
+        walls = sum((ds(fid) for fid in facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces)[1:]),
+                    ds(facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces)[0]))
+        R = R + follower_pressure(p, F, N, v, walls)
         pressures.append((p, spec))
+        if spec.control == "volume":
+            vol = cavity_volume_form(u, F, N, walls, tuple(COMPONENTS[a] for a in spec.volume_axes))
+            volume_control = VolumeControl(p, spec, fem.form(follower_pressure(1.0, F, N, v, walls)),
+                                           fem.form(vol), fem.form(ufl.derivative(vol, u, v)))
+    contact = None
+    if scene.contact is not None:
+        cs = scene.contact
+        fid = facet_ids("scene.contact.surface", [cs.surface])[0]
+        axis = COMPONENTS[cs.axis]
+        mesh.topology.create_connectivity(mesh.topology.dim - 1, mesh.topology.dim)
+        on = fem.locate_dofs_topological(V, mesh.topology.dim - 1, facet_tags.find(fid))
+        X = V.tabulate_dof_coordinates()[on, axis]
+        top = mesh.comm.allreduce(float(X.max()) if X.size else -np.inf, op=MPI.MAX)
+        plane = top + cs.gap_mm
+        g = ufl.SpatialCoordinate(mesh)[axis] + u[axis] - plane
+        # Penalty energy (k/2) <g>_+^2 per reference area: its variation is the traction k <g>_+
+        # along -axis; its second variation k H(g) is the tangent (exact for Newton).
+        Pi_c = 0.5 * cs.penalty_MPa_per_mm * ufl.conditional(ufl.gt(g, 0.0), g, 0.0) ** 2 * ds(fid)
+        R = R + ufl.derivative(Pi_c, u, v)
+        contact = Contact(cs, axis, plane, g, ds(fid), ufl.sqrt(ufl.dot(deformed_area_normal(F, N),
+                                                                        deformed_area_normal(F, N))))
     dR = ufl.derivative(R, u, du)
 
     fdim = mesh.topology.dim - 1
@@ -155,8 +225,12 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
                 dofs = fem.locate_dofs_topological(sub, fdim, facets)
             bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
             bc_dofs[(bc.name or f"bc{i}", comp)] = dofs
+    if volume_control is not None:
+        volume_control.V0_mm3 = mesh.comm.allreduce(fem.assemble_scalar(volume_control.volume), op=MPI.SUM)
+        volume_control.set_target(0.0)
     return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F, R, dR, bcs,
-                     pressures, materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines))
+                     pressures, materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
+                     volume_control, contact)
 
 
 def line_marker(where: str, name: str, tags) -> object:

@@ -16,7 +16,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from .errors import SceneError
-from .problem import Mechanics, deformed_area_normal
+from .problem import Mechanics, cavity_volume_form, deformed_area_normal
 from .scene import COMPONENTS, QoISpec
 
 
@@ -128,21 +128,70 @@ def _reaction(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]
 
 
 def _cavity_volume(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
-    """Enclosed volume (mm^3, times ``scale``) of the cavity bounded by a wall surface.
-
-    Divergence theorem on the cavity, V = (1/d) int x . n_c da with n_c the cavity's outward
-    normal (the solid's inward one) and d the number of ``axes`` summed: 'xyz' for a closed
-    cavity, 'xy' for a cavity between two planes z = const (then the walls give the
-    cross-section area times the height).  Symmetry planes through the origin add nothing
-    (x . n = 0 on them), so a cut model needs only ``scale``.  In the reference configuration:
-    x = X + u, n da = J F^-T N dA."""
-    ds = mech.ds(_surface(mech, spec, where))
-    axes = _axes(spec, where)
-    x = ufl.SpatialCoordinate(mech.mesh) + mech.u
-    n = deformed_area_normal(mech.F, ufl.FacetNormal(mech.mesh))
-    form = fem.form(-sum(x[i] * n[i] for i in axes) / len(axes) * ds)
+    """Enclosed volume (mm^3, times ``scale``) of the cavity bounded by a wall surface, see
+    ``problem.cavity_volume_form``: axes 'xyz' for a closed cavity, 'xy' for a cavity between
+    two planes z = const (the walls then give the cross-section area times the height)."""
+    form = fem.form(cavity_volume_form(mech.u, mech.F, ufl.FacetNormal(mech.mesh),
+                                       mech.ds(_surface(mech, spec, where)), tuple(_axes(spec, where))))
     comm = mech.mesh.comm
     return lambda: spec.scale * comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+
+
+def _max_component(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
+    """Largest displacement component u_axis (mm, signed) over the nodes of a surface, e.g. the
+    inflation height of a chamber's top face."""
+    i = _single_axis(spec, where)
+    fdim = mech.mesh.topology.dim - 1
+    mech.mesh.topology.create_connectivity(fdim, fdim + 1)
+    nodes = fem.locate_dofs_topological(mech.V, fdim, mech.facet_tags.find(_surface(mech, spec, where)))
+    nodes = nodes[nodes < mech.V.dofmap.index_map.size_local]
+    comm = mech.mesh.comm
+
+    def value() -> float:
+        a = mech.u.x.array.reshape(-1, 3)[nodes, i]
+        return comm.allreduce(float(a.max()) if a.size else -math.inf, op=MPI.MAX)
+
+    return value
+
+
+def _contact(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
+    """Contact with the rigid obstacle of [contact]: ``axes`` names the quantity:
+    'force' (N, total normal force on the obstacle), 'area' (mm^2, deformed area in contact),
+    'mean' (kPa, force / area), 'peak' (kPa, largest k <g>_+ at a surface node, per reference
+    area), 'penetration' (mm, largest g at a surface node)."""
+    c = mech.contact
+    if c is None:
+        raise SceneError(f"{where}: the scene has no [contact]")
+    what = spec.axes
+    if what not in ("force", "area", "mean", "peak", "penetration"):
+        raise SceneError(f"{where}.axes: '{what}' must be force, area, mean, peak or penetration for contact")
+    k, scale = c.spec.penalty_MPa_per_mm, c.spec.scale
+    active = ufl.conditional(ufl.gt(c.penetration, 0.0), 1.0, 0.0)
+    force = fem.form(k * ufl.conditional(ufl.gt(c.penetration, 0.0), c.penetration, 0.0) * c.ds)
+    area = fem.form(active * c.deformed_area * c.ds)
+    comm = mech.mesh.comm
+    fdim = mech.mesh.topology.dim - 1
+    mech.mesh.topology.create_connectivity(fdim, fdim + 1)
+    nodes = fem.locate_dofs_topological(mech.V, fdim, mech.facet_tags.find(mech.facet_names[c.spec.surface]))
+    nodes = nodes[nodes < mech.V.dofmap.index_map.size_local]
+    X = mech.V.tabulate_dof_coordinates()[nodes, c.axis]
+
+    def total(form) -> float:
+        return scale * comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+
+    def max_gap() -> float:
+        g = X + mech.u.x.array.reshape(-1, 3)[nodes, c.axis] - c.plane
+        return comm.allreduce(float(g.max()) if g.size else -math.inf, op=MPI.MAX)
+
+    if what == "force":
+        return lambda: total(force)
+    if what == "area":
+        return lambda: total(area)
+    if what == "mean":
+        return lambda: (1e3 * total(force) / a) if (a := total(area)) > 0 else 0.0
+    if what == "peak":
+        return lambda: 1e3 * k * max(max_gap(), 0.0)
+    return max_gap
 
 
 class LineDeflection:
@@ -173,7 +222,8 @@ class LineDeflection:
 
 KINDS = {"mean_radius": _mean_radius, "mean_displacement": _mean_displacement,
          "max_displacement": _max_displacement, "pressure": _pressure, "tip_angle": _tip_angle,
-         "reaction": _reaction, "line_deflection": LineDeflection, "cavity_volume": _cavity_volume}
+         "reaction": _reaction, "line_deflection": LineDeflection, "cavity_volume": _cavity_volume,
+         "max_component": _max_component, "contact": _contact}
 
 
 def build_qois(mech: Mechanics) -> dict[str, Callable[[], float]]:

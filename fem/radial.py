@@ -21,6 +21,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 from dolfinx import mesh as dmesh
+from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -80,3 +81,60 @@ def radial_inflation(
             p_now = target
         out.append(A + float(w.x.array[inner_dof[0]]))
     return np.asarray(out)
+
+
+def radial_pressure(
+    material: ResolvedMaterial,
+    inner_radius_mm: float,
+    outer_radius_mm: float,
+    deformed_inner_radii_mm: list[float],
+    shape: str = "tube",
+    n_elements: int = 400,
+    degree: int = 3,
+) -> np.ndarray:
+    """Pressure (MPa) that holds the cavity at each deformed inner radius of the increasing list:
+    the same 1D problem with the inner radius prescribed, p = (dPi/dw at R = A) / r_a^k.
+
+    Radius control has no limit point, so this is the reference for volume-controlled scenes,
+    which pass the pressure maximum of a neo-Hookean sphere."""
+    k = {"tube": 1, "sphere": 2}[shape]
+    A, B = inner_radius_mm, outer_radius_mm
+    mesh = dmesh.create_interval(MPI.COMM_SELF, n_elements, [A, B])
+    V = fem.FunctionSpace(mesh, ("CG", degree))
+    w, v = fem.Function(V), ufl.TestFunction(V)
+    R = ufl.SpatialCoordinate(mesh)[0]
+    lam_t = (R + w) / R
+    F = ufl.as_matrix([[1 + w.dx(0), 0, 0], [0, lam_t, 0], [0, 0, lam_t if k == 2 else 1.0]])
+    fibers = [(fib, ufl.as_vector((0.0, 1.0, 0.0))) for fib, _ in material.fibers]
+    W = strain_energy(F, material.iso, material.vol, fibers)
+    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 2 * degree + 4})
+    res = ufl.derivative(W * R ** k * dx, w, v)
+    inner_dof = fem.locate_dofs_geometrical(V, lambda x: np.isclose(x[0], A))
+    w_a = fem.Constant(mesh, PETSc.ScalarType(0.0))
+    bc = fem.dirichletbc(w_a, inner_dof, V)
+    spec = SolverSpec(rtol=1e-12, atol=1e-14, max_it=50, petsc={"snes_stol": 1e-13})
+    solver = NewtonSolver(res, ufl.derivative(res, w, ufl.TrialFunction(V)), w, [bc], spec)
+    form = fem.form(res)
+    out, w_now = [], 0.0
+    for r_a in deformed_inner_radii_mm:
+        start, target = w_now, r_a - A
+
+        def set_load(t: float, start: float = start, target: float = target) -> None:
+            w_a.value = start + t * (target - start)
+
+        result = ramp(solver, set_load, 0.0, 1.0, 1.0, 1e-4, 1.0)
+        if not result.completed:
+            raise RuntimeError(f"radial reference did not converge at r_a = {r_a} mm: {result.message}")
+        w_now = target
+        reaction = fpetsc.assemble_vector(form).array[inner_dof[0]]
+        out.append(float(reaction) / r_a ** k)
+    return np.asarray(out)
+
+
+def reference_radius(shape: str, spec, V0_model_mm3: float, t: float, A: float) -> float:
+    """Inner radius of the exact solution that encloses the prescribed volume at t.
+
+    Measured relative to the model's own discrete cavity, r = A (V*/V0)^(1/k+1), so the
+    discretization of the wall's shape (O(h^3) for quadratic geometry) does not enter."""
+    ratio = 1.0 + spec.added_volume_mm3(t) / spec.volume_scale / V0_model_mm3
+    return A * ratio ** (1.0 / 3.0 if shape == "sphere" else 0.5)

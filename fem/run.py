@@ -16,9 +16,9 @@ from .errors import SceneError
 from .output import ResultFolder, command_line, versions
 from .problem import build_mechanics
 from .qoi import LineDeflection, build_qois
-from .radial import radial_inflation
+from .radial import radial_inflation, radial_pressure, reference_radius
 from .scene import PRESSURE_UNITS_TO_MPA, Scene, load_scene, resolve_material
-from .solver import MinDetF, NewtonSolver, ramp
+from .solver import MinDetF, NewtonSolver, VolumeControlledNewton, ramp
 
 
 @dataclass
@@ -82,12 +82,19 @@ def run_scene(
     folder = ResultFolder(Path(out) if out else Path("results") / f"{scene.name}-{fid_name}", comm)
     try:
         min_j = MinDetF(mech.u, fid.quadrature_degree)
-        solver = NewtonSolver(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, min_jacobian=min_j)
+        if mech.volume_control is not None:
+            solver = VolumeControlledNewton(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, mech.volume_control,
+                                            min_jacobian=min_j)
+        else:
+            solver = NewtonSolver(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, min_jacobian=min_j)
         if fields or render:
             folder.open_fields(mech, xdmf=fields)
         t_setup = time.perf_counter()
 
+        p_history: list[list[float]] = []  # every load's pressure (MPa) at each converged step
+
         def on_converged(t: float) -> dict[str, float]:
+            p_history.append(mech.pressure_MPa())
             if fields:
                 folder.write_fields(t)
             return {k: f() for k, f in qois.items()}
@@ -95,33 +102,47 @@ def run_scene(
         def should_stop(values: dict[str, float]) -> str | None:
             return next((m for st in scene.stop if (m := st.reached(values[st.qoi]))), None)
 
-        breaks = tuple(t for p in scene.pressures for t, _ in p.path)
+        breaks = tuple(t for p in scene.pressures for t, _ in p.points)
         result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
                       on_converged, should_stop, None if quiet else (lambda m: _say(comm, False, m)),
                       min_jacobian=min_j, breakpoints=breaks)
         t_solve = time.perf_counter()
 
         rows = []
-        for s in result.steps:
+        for k, s in enumerate(result.steps):
             rows.append({"step": s.step, "t": s.t, "dt": s.dt,
-                         **{f"p{i}_{p.unit}": p.value_MPa(s.t) / PRESSURE_UNITS_TO_MPA[p.unit]
+                         **{f"p{i}_{p.unit}": p_history[k][i] / PRESSURE_UNITS_TO_MPA[p.unit]
                             for i, p in enumerate(scene.pressures)},
+                         **{f"added_volume{i}_mL": p.added_volume_mm3(s.t) / 1e3
+                            for i, p in enumerate(scene.pressures) if p.control == "volume"},
                          "newton_iterations": s.newton_iterations, "residual_norm_N": s.residual_norm,
                          "min_detF": s.min_detF, "wall_s": s.wall_s, "assemble_s": s.assemble_s,
                          "linear_solve_s": s.solve_s, **s.values})
         units = {"t": "-", "dt": "-", "residual_norm_N": "N", "wall_s": "s", "assemble_s": "s",
                  "linear_solve_s": "s", **{f"p{i}_{p.unit}": p.unit for i, p in enumerate(scene.pressures)},
+                 **{f"added_volume{i}_mL": "mL" for i, p in enumerate(scene.pressures) if p.control == "volume"},
                  **{q.name: q.unit or _unit_from_name(q.name) for q in scene.qois}}
         error_rel = None
         if ref is not None and rows:
             mat = materials[next(iter(materials))]
-            p_list = [scene.pressures[0].value_MPa(r["t"]) for r in rows]
-            exact = radial_inflation(mat, scene.geometry["inner_radius_mm"], scene.geometry["outer_radius_mm"],
-                                     p_list, "tube" if ref.kind == "radial_tube" else "sphere", ref.n_elements)
-            for r, e in zip(rows, exact):
-                r[f"reference_{ref.qoi}"] = float(e)
-                r["error_rel"] = abs(r[ref.qoi] - e) / abs(e)
-            units[f"reference_{ref.qoi}"] = units.get(ref.qoi, "")
+            shape = "tube" if ref.kind == "radial_tube" else "sphere"
+            A, B = scene.geometry["inner_radius_mm"], scene.geometry["outer_radius_mm"]
+            vc = mech.volume_control
+            if vc is None:  # pressure given: compare the inner radius
+                exact = radial_inflation(mat, A, B, [ps[0] for ps in p_history], shape, ref.n_elements)
+                for r, e in zip(rows, exact):
+                    r[f"reference_{ref.qoi}"] = float(e)
+                    r["error_rel"] = abs(r[ref.qoi] - e) / abs(e)
+                units[f"reference_{ref.qoi}"] = units.get(ref.qoi, "")
+            else:  # volume given: the radius that encloses it, and compare the pressure it needs
+                radii = [reference_radius(shape, vc.spec, vc.V0_mm3, r["t"], A) for r in rows]
+                exact = radial_pressure(mat, A, B, radii, shape, ref.n_elements)
+                p_max = max(abs(e) for e in exact)
+                for r, ps, e, ra in zip(rows, p_history, exact, radii):
+                    r["reference_inner_radius_mm"] = ra
+                    r["reference_pressure_MPa"] = float(e)
+                    r["error_rel"] = abs(ps[0] - e) / p_max  # relative to the largest pressure of the run
+                units.update(reference_inner_radius_mm="mm", reference_pressure_MPa="MPa")
             error_rel = max(r["error_rel"] for r in rows)
         t_ref = time.perf_counter()
 
@@ -132,6 +153,8 @@ def run_scene(
                 "assemble_s": sum(s.assemble_s for s in result.steps),
                 "linear_solve_s": sum(s.solve_s for s in result.steps)}
         folder.write_history(rows, units)
+        if mech.contact is not None and rows:
+            folder.write_contact_field(mech)
         for name, q in qois.items():
             if isinstance(q, LineDeflection) and rows:
                 folder.write_line_curves(name, [r["t"] for r in rows], q.curves[: len(rows)])

@@ -97,20 +97,43 @@ class MaterialSpec:
 
 @dataclass(frozen=True)
 class PressureSpec:
+    """Air in a cavity, in one of two modes of the same follower load p J F^-T N:
+    ``control = "pressure"``: p(t) prescribed by ``path`` [[t, p]] in ``unit``;
+    ``control = "volume"``: the added air volume of the device, ``added_volume_mL`` [[t, dV]],
+    is prescribed and p is a global unknown (reported in ``unit``).  The device's air is
+    ``volume_scale`` times the model's cavity (e.g. 4 for a quarter model); ``volume_axes`` as
+    for the cavity_volume QoI."""
+
     surfaces: tuple[str, ...]
-    path: tuple[tuple[float, float], ...]
+    path: tuple[tuple[float, float], ...] = ()
     unit: str = "kPa"
+    control: str = "pressure"
+    added_volume_mL: tuple[tuple[float, float], ...] = ()
+    volume_scale: float = 1.0
+    volume_axes: str = "xyz"  # 'xy' for a cavity between two planes z = const (see cavity_volume)
+
+    @property
+    def points(self) -> tuple[tuple[float, float], ...]:
+        return self.path if self.control == "pressure" else self.added_volume_mL
+
+    def added_volume_mm3(self, t: float) -> float:
+        """Prescribed added air volume (mm^3, whole device) at t."""
+        return 1e3 * _interpolate(self.added_volume_mL, t)
 
     def value_MPa(self, t: float) -> float:
         """Piecewise-linear pressure (MPa) at load parameter / time t."""
-        pts = self.path
-        if t <= pts[0][0]:
-            return pts[0][1] * PRESSURE_UNITS_TO_MPA[self.unit]
-        for (t0, p0), (t1, p1) in zip(pts, pts[1:]):
-            if t <= t1:
-                w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-                return (p0 + w * (p1 - p0)) * PRESSURE_UNITS_TO_MPA[self.unit]
-        return pts[-1][1] * PRESSURE_UNITS_TO_MPA[self.unit]
+        return _interpolate(self.path, t) * PRESSURE_UNITS_TO_MPA[self.unit]
+
+
+def _interpolate(pts: tuple[tuple[float, float], ...], t: float) -> float:
+    """Piecewise-linear value of [[t, value], ...] at t (constant outside)."""
+    if t <= pts[0][0]:
+        return pts[0][1]
+    for (t0, p0), (t1, p1) in zip(pts, pts[1:]):
+        if t <= t1:
+            w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+            return p0 + w * (p1 - p0)
+    return pts[-1][1]
 
 
 @dataclass(frozen=True)
@@ -169,6 +192,34 @@ class StopSpec:
 
 
 @dataclass(frozen=True)
+class ContactSpec:
+    """Frictionless contact of a surface with a rigid plane normal to ``axis``, ``gap_mm`` beyond
+    the surface's farthest point along +axis (the leg, seen from a flat cuff).
+
+    Penalty method: a traction k <g>_+ along -axis on the reference surface, g the penetration
+    of a surface point beyond the plane, k = ``penalty_MPa_per_mm``.  The penetration at a
+    contact pressure p_c is p_c / k, so k sets the tolerance (k = 100 MPa/mm: 0.16 um at 120 mmHg).
+    ``scale`` multiplies forces and areas of a model cut on symmetry planes."""
+
+    surface: str
+    gap_mm: float
+    penalty_MPa_per_mm: float
+    axis: str = "z"
+    kind: str = "plane"
+    scale: float = 1.0
+
+    def check(self, where: str) -> None:
+        if self.kind != "plane":
+            _fail(f"{where}.kind", f"'{self.kind}' must be 'plane' (a rigid plane; the only obstacle so far)")
+        if self.axis not in COMPONENTS:
+            _fail(f"{where}.axis", f"'{self.axis}' is not one of x, y, z")
+        if not (math.isfinite(self.gap_mm) and self.gap_mm >= 0):
+            _fail(f"{where}.gap_mm", f"{self.gap_mm} must be a non-negative number")
+        _positive(f"{where}.penalty_MPa_per_mm", self.penalty_MPa_per_mm)
+        _positive(f"{where}.scale", self.scale)
+
+
+@dataclass(frozen=True)
 class Scene:
     name: str
     description: str
@@ -184,12 +235,13 @@ class Scene:
     gravity_m_s2: tuple[float, float, float] | None = None
     reference: ReferenceSpec | None = None
     stop: tuple[StopSpec, ...] = ()
+    contact: ContactSpec | None = None
     source: str = ""  # the TOML text, for the sidecar
     path: str = ""
 
     @property
     def t_end(self) -> float:
-        return max(p.path[-1][0] for p in self.pressures) if self.pressures else 1.0
+        return max(p.points[-1][0] for p in self.pressures) if self.pressures else 1.0
 
     def fidelity(self, name: str | None) -> Fidelity:
         key = name or self.default_fidelity
@@ -316,7 +368,8 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-_TOP = {"scene", "geometry", "materials", "pressure", "bc", "fidelity", "solver", "qoi", "gravity", "reference", "stop"}
+_TOP = {"scene", "geometry", "materials", "pressure", "bc", "fidelity", "solver", "qoi", "gravity", "reference", "stop",
+        "contact"}
 
 
 def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> Scene:
@@ -366,11 +419,23 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         where = f"scene.pressure[{i}]"
         if p.unit not in PRESSURE_UNITS_TO_MPA:
             _fail(f"{where}.unit", f"'{p.unit}' is not one of {', '.join(PRESSURE_UNITS_TO_MPA)}")
-        if len(p.path) < 2:
-            _fail(f"{where}.path", "needs at least two [t, pressure] points")
-        ts = [t for t, _ in p.path]
+        if p.control not in ("pressure", "volume"):
+            _fail(f"{where}.control", f"'{p.control}' must be 'pressure' or 'volume'")
+        key, other = ("path", "added_volume_mL") if p.control == "pressure" else ("added_volume_mL", "path")
+        if getattr(p, other):
+            _fail(f"{where}.{other}", f"does not belong to control = '{p.control}' (give {key})")
+        if len(p.points) < 2:
+            _fail(f"{where}.{key}", "needs at least two [t, value] points")
+        ts = [t for t, _ in p.points]
         if ts[0] != 0.0 or any(t1 < t0 for t0, t1 in zip(ts, ts[1:])) or ts[-1] <= 0:
-            _fail(f"{where}.path", f"times {ts} must start at 0 and not decrease")
+            _fail(f"{where}.{key}", f"times {ts} must start at 0 and not decrease")
+        if p.control == "volume" and p.points[0][1] != 0.0:
+            _fail(f"{where}.added_volume_mL", "must start from 0 added volume at t = 0")
+        _positive(f"{where}.volume_scale", p.volume_scale)
+        if not p.volume_axes or any(a not in COMPONENTS for a in p.volume_axes):
+            _fail(f"{where}.volume_axes", f"'{p.volume_axes}' must be letters from xyz")
+    if sum(p.control == "volume" for p in pressures) > 1:
+        _fail("scene.pressure", "at most one volume-controlled cavity per scene")
         if not p.surfaces:
             _fail(f"{where}.surfaces", "is empty")
     bcs = tuple(_build(f"scene.bc[{i}]", BCSpec, b_) for i, b_ in enumerate(data.get("bc", [])))
@@ -409,6 +474,9 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
     for i, st in enumerate(stop):
         if (st.above is None) == (st.below is None):
             _fail(f"scene.stop[{i}]", "give exactly one of 'above' or 'below'")
+    contact = _build("scene.contact", ContactSpec, data["contact"]) if "contact" in data else None
+    if contact is not None:
+        contact.check("scene.contact")
     qnames = {q.name for q in qois}
     checks = [("scene.reference.qoi", reference)] + [(f"scene.stop[{i}].qoi", s) for i, s in enumerate(stop)]
     for where, q in checks:
@@ -429,6 +497,7 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         gravity_m_s2=gravity,
         reference=reference,
         stop=stop,
+        contact=contact,
         source=source,
         path=path,
     )

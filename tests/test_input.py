@@ -39,6 +39,17 @@ CASES = {
     "unknown_surface": (lambda t: t.replace('surfaces = ["inner"]', 'surfaces = ["lumen"]'), "no surface 'lumen'"),
     "wrong_type": (lambda t: t.replace("inner_radius_mm = 10.0", 'inner_radius_mm = "ten"'),
                    "scene.geometry.inner_radius_mm"),
+    "bad_control": (lambda t: t.replace('unit = "kPa"', 'unit = "kPa"\ncontrol = "flow"'),
+                    "scene.pressure[0].control"),
+    "volume_with_pressure_path": (lambda t: t.replace('unit = "kPa"', 'unit = "kPa"\ncontrol = "volume"'),
+                                  "scene.pressure[0].path: does not belong to control = 'volume'"),
+    "volume_from_nonzero": (lambda t: t.replace('path = [[0.0, 0.0], [1.0, 45.0]]',
+                                                'control = "volume"\nadded_volume_mL = [[0.0, 1.0], [1.0, 2.0]]'),
+                            "must start from 0 added volume"),
+    "contact_bad_penalty": (lambda t: t + '\n[contact]\nsurface = "outer"\ngap_mm = 1.0\npenalty_MPa_per_mm = -5.0\n',
+                            "scene.contact.penalty_MPa_per_mm"),
+    "contact_unknown_surface": (lambda t: t + '\n[contact]\nsurface = "skin"\ngap_mm = 1.0\n'
+                                'penalty_MPa_per_mm = 5.0\n', "scene.contact.surface: no surface 'skin'"),
 }
 
 
