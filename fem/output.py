@@ -111,7 +111,7 @@ class ResultFolder:
                 w = csv.writer(fh)
                 w.writerow([f"{k} [{units[k]}]" if units.get(k) else k for k in keys])
                 for r in rows:
-                    w.writerow([r.get(k, "") for k in keys])
+                    w.writerow(["" if r.get(k) is None else r[k] for k in keys])
 
     def write_line_curves(self, qoi: str, times: list[float], curves: list[np.ndarray]) -> None:
         """Deformed line of every converged step: <qoi>_line.csv, columns X, Y, Z (reference)
@@ -126,27 +126,22 @@ class ResultFolder:
                     w.writerow([i, t, *(f"{v:.6g}" for v in row)])
 
     def write_contact_field(self, mech: Mechanics) -> dict[str, float]:
-        """contact_pressure.csv: every node of the contact surface at the current state, reference
-        and deformed position (mm), gap to the obstacle (mm, > 0 = penetration) and the contact
-        pressure k <g>_+ (kPa, per reference area).  Returns the peak and the node count."""
-        c = mech.contact
-        fdim = mech.mesh.topology.dim - 1
-        mech.mesh.topology.create_connectivity(fdim, fdim + 1)
-        nodes = fem.locate_dofs_topological(mech.V, fdim, mech.facet_tags.find(mech.facet_names[c.spec.surface]))
-        nodes = nodes[nodes < mech.V.dofmap.index_map.size_local]
-        X = mech.V.tabulate_dof_coordinates()[nodes]
-        x = X + mech.u.x.array.reshape(-1, 3)[nodes]
-        g = x[:, c.axis] - c.plane
-        data = self.comm.gather(np.hstack([X, x, g[:, None], 1e3 * c.spec.penalty_MPa_per_mm *
-                                           np.maximum(g, 0.0)[:, None]]), root=0)
+        """contact_pressure.csv: per facet of the contact surface at the current state (the
+        facet's cell), its deformed centroid (mm), deformed area (mm^2) and the contact pressure
+        int k <g>_+ dA / int da (kPa): the force the penalty transmits through that facet per
+        deformed area, the same quadrature that enforces it.  Returns the peak and the count."""
+        from .qoi import contact_facet_pressure
+
+        cells, centroids, area, p_kPa = contact_facet_pressure(mech)
+        data = self.comm.gather(np.hstack([centroids, area[:, None], p_kPa[:, None]]), root=0)
         if self.comm.rank != 0:
             return {}
         rows = np.vstack(data)
         with (self.path / "contact_pressure.csv").open("w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["X_mm", "Y_mm", "Z_mm", "x_mm", "y_mm", "z_mm", "gap_mm", "contact_pressure_kPa"])
+            w.writerow(["x_mm", "y_mm", "z_mm", "area_mm2", "contact_pressure_kPa"])
             w.writerows([[f"{v:.8g}" for v in r] for r in rows])
-        return {"nodes": len(rows), "peak_kPa": float(rows[:, 7].max())}
+        return {"facets": len(rows), "peak_kPa": float(rows[:, 4].max()) if len(rows) else 0.0}
 
     def write_json(self, name: str, data: dict[str, Any]) -> None:
         if self.comm.rank == 0:

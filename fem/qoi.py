@@ -154,11 +154,35 @@ def _max_component(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], f
     return value
 
 
+def contact_facet_pressure(mech: Mechanics) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per owned cell with a contact-surface facet: (cells, deformed centroid (n x 3, mm),
+    deformed area (mm^2), contact pressure (kPa) = int k <g>_+ dA / int da).  Integrals with a
+    DG0 test function over the contact surface, so the pressure is the one the penalty's
+    quadrature transmits (nodal gaps of P2 oscillate between its quadrature points)."""
+    c = mech.contact
+    Q = fem.FunctionSpace(mech.mesh, ("DG", 0))
+    w = ufl.TestFunction(Q)
+    pos = ufl.conditional(ufl.gt(c.penetration, 0.0), c.penetration, 0.0)
+    x = ufl.SpatialCoordinate(mech.mesh) + mech.u
+    forms = [c.spec.penalty_MPa_per_mm * pos * w * c.ds, c.deformed_area * w * c.ds] + \
+        [x[i] * c.deformed_area * w * c.ds for i in range(3)]
+    n_owned = Q.dofmap.index_map.size_local
+    vals = []
+    for f in forms:
+        vec = fpetsc.assemble_vector(fem.form(f))
+        vals.append(vec.array[:n_owned].copy())  # DG0: a cell's facets are integrated in that cell
+        vec.destroy()
+    force, area = vals[0], vals[1]
+    cells = np.flatnonzero(area > 0)
+    centroids = np.column_stack([v[cells] / area[cells] for v in vals[2:]])
+    return cells, centroids, area[cells], 1e3 * force[cells] / area[cells]
+
+
 def _contact(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
     """Contact with the rigid obstacle of [contact]: ``axes`` names the quantity:
     'force' (N, total normal force on the obstacle), 'area' (mm^2, deformed area in contact),
-    'mean' (kPa, force / area), 'peak' (kPa, largest k <g>_+ at a surface node, per reference
-    area), 'penetration' (mm, largest g at a surface node)."""
+    'mean' (kPa, force / area), 'peak' (kPa, the largest facet pressure, see
+    ``contact_facet_pressure``), 'penetration' (mm, largest g at a node of the surface)."""
     c = mech.contact
     if c is None:
         raise SceneError(f"{where}: the scene has no [contact]")
@@ -190,7 +214,10 @@ def _contact(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
     if what == "mean":
         return lambda: (1e3 * total(force) / a) if (a := total(area)) > 0 else 0.0
     if what == "peak":
-        return lambda: 1e3 * k * max(max_gap(), 0.0)
+        def peak() -> float:
+            p = contact_facet_pressure(mech)[3]
+            return comm.allreduce(float(p.max()) if p.size else 0.0, op=MPI.MAX)
+        return peak
     return max_gap
 
 

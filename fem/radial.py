@@ -17,6 +17,8 @@ incompressible closed form, and it is the solution of exactly the energy the 3D 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import ufl
 from dolfinx import fem
@@ -41,7 +43,8 @@ def radial_inflation(
     degree: int = 3,
     hoop_fiber: bool = True,
 ) -> np.ndarray:
-    """Deformed inner radius (mm) at each pressure of the increasing list ``pressures_MPa``."""
+    """Deformed inner radius (mm) at each pressure of the increasing list ``pressures_MPa``;
+    NaN from the first pressure above the exact pressure maximum on."""
     k = {"tube": 1, "sphere": 2}[shape]
     A, B = inner_radius_mm, outer_radius_mm
     mesh = dmesh.create_interval(MPI.COMM_SELF, n_elements, [A, B])
@@ -77,7 +80,10 @@ def radial_inflation(
 
             result = ramp(solver, set_load, 0.0, 1.0, 1.0, 1e-4, 1.0)
             if not result.completed:
-                raise RuntimeError(f"radial reference did not converge at p = {target} MPa: {result.message}")
+                # Past the exact pressure maximum there is no radial state at this pressure (a 3D
+                # model may overshoot the maximum by its discretization error): no reference.
+                out += [math.nan] * (len(pressures_MPa) - len(out))
+                break
             p_now = target
         out.append(A + float(w.x.array[inner_dof[0]]))
     return np.asarray(out)

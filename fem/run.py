@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -131,8 +132,9 @@ def run_scene(
             if vc is None:  # pressure given: compare the inner radius
                 exact = radial_inflation(mat, A, B, [ps[0] for ps in p_history], shape, ref.n_elements)
                 for r, e in zip(rows, exact):
-                    r[f"reference_{ref.qoi}"] = float(e)
-                    r["error_rel"] = abs(r[ref.qoi] - e) / abs(e)
+                    ok = math.isfinite(e)  # no exact state above the exact pressure maximum
+                    r[f"reference_{ref.qoi}"] = float(e) if ok else None
+                    r["error_rel"] = abs(r[ref.qoi] - e) / abs(e) if ok else None
                 units[f"reference_{ref.qoi}"] = units.get(ref.qoi, "")
             else:  # volume given: the radius that encloses it, and compare the pressure it needs
                 radii = [reference_radius(shape, vc.spec, vc.V0_mm3, r["t"], A) for r in rows]
@@ -143,7 +145,7 @@ def run_scene(
                     r["reference_pressure_MPa"] = float(e)
                     r["error_rel"] = abs(ps[0] - e) / p_max  # relative to the largest pressure of the run
                 units.update(reference_inner_radius_mm="mm", reference_pressure_MPa="MPa")
-            error_rel = max(r["error_rel"] for r in rows)
+            error_rel = max((r["error_rel"] for r in rows if r["error_rel"] is not None), default=None)
         t_ref = time.perf_counter()
 
         status = ("stopped" if result.stopped_early else "completed") if result.completed else "incomplete"

@@ -108,6 +108,31 @@ def reduction(records: dict[str, dict[str, Any]], out: Path) -> dict[str, Any]:
     return res
 
 
+def agreement(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Bland-Altman and ICC(3,1) of the inflation over the cycle between two series: the fast
+    and coarse chamber (two fidelities) and Model A vs Model B, the second interpolated onto
+    the first one's times."""
+    import dataclasses
+
+    from analysis.agreement import bland_altman, icc_3_1
+
+    res: dict[str, Any] = {}
+    for sil in SILICONES:
+        for label, a, b in (("fidelity_fast_vs_coarse", f"chamber_{sil}", f"chamber_coarse_{sil}"),
+                            ("model_A_vs_B", f"cuffA_{sil}", f"cuffB_{sil}")):
+            ha, hb = runs.get(a, {}).get("history", []), runs.get(b, {}).get("history", [])
+            if len(ha) < 3 or len(hb) < 3 or ha[-1]["t"] != hb[-1]["t"]:
+                res[f"{label}_{sil}"] = "not available (a run did not complete)"
+                continue
+            t = np.array([s["t"] for s in ha])
+            wa = np.array([s["inflation_mm"] for s in ha])
+            wb = np.interp(t, [s["t"] for s in hb], [s["inflation_mm"] for s in hb])
+            ba = bland_altman(wa, wb)
+            res[f"{label}_{sil}"] = {"series": [a, b], **dataclasses.asdict(ba),
+                                     "icc_3_1": icc_3_1(np.column_stack([wa, wb])), "unit": "mm"}
+    return res
+
+
 def volume_control(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
     res: dict[str, Any] = {}
     vol, cyc = runs.get("volume_sylgard184", {}), runs.get("chamber_sylgard184", {})
@@ -145,7 +170,7 @@ def contact(runs: dict[str, dict[str, Any]], out: Path) -> dict[str, Any]:
            "method": "frictionless penalty, k = 100 MPa/mm, rigid plane 5 mm above the top face"}
     if field.exists():
         d = np.loadtxt(field, delimiter=",", skiprows=1)
-        pc = d[:, 7]
+        pc = d[:, 4]
         res["median_contact_pressure_kPa"] = float(np.median(pc[pc > 0])) if (pc > 0).any() else 0.0
     return res
 
@@ -203,7 +228,7 @@ def plots(runs: dict[str, dict[str, Any]], out: Path) -> None:
     if field.exists():
         d = np.loadtxt(field, delimiter=",", skiprows=1)
         fig, ax = plt.subplots(figsize=(5, 7))
-        sc = ax.scatter(d[:, 3], d[:, 4], c=np.minimum(d[:, 7], 60.0), s=14, cmap="viridis")
+        sc = ax.scatter(d[:, 0], d[:, 1], c=np.minimum(d[:, 4], 60.0), s=14, cmap="viridis", marker="s")
         fig.colorbar(sc, label="contact pressure [kPa] (clipped at 60)")
         ax.set(xlabel="x [mm]", ylabel="y [mm]", aspect="equal",
                title="leg contact at 120 mmHg (quarter)")
@@ -213,7 +238,7 @@ def plots(runs: dict[str, dict[str, Any]], out: Path) -> None:
 
 
 def write_markdown(records: list[dict[str, Any]], red: dict[str, Any], vol: dict[str, Any], con: dict[str, Any],
-                   out: Path) -> None:
+                   agree: dict[str, Any], out: Path) -> None:
     def f(v: Any, fmt: str = ".2f") -> str:
         return "n.r." if v is None else (format(v, fmt) if isinstance(v, float) else str(v))
 
@@ -235,7 +260,8 @@ def write_markdown(records: list[dict[str, Any]], red: dict[str, Any], vol: dict
     lines += ["", "Model A (channels) vs Model B at equal pressure: " + ", ".join(
         f"{SILICONES[s]} {f(p['difference_rel'], '+.2%')}" for s, p in red["model_A_vs_B"].items()), ""]
     lines += ["## Volume control", "", "```", json.dumps(vol, indent=1), "```", "", "## Leg contact", "", "```",
-              json.dumps(con, indent=1), "```", ""]
+              json.dumps(con, indent=1), "```", "", "## Agreement (Bland-Altman, ICC(3,1)) of inflation series", "",
+              "```", json.dumps(agree, indent=1), "```", ""]
     (out / "summary.md").write_text("\n".join(lines))
 
 
@@ -268,10 +294,11 @@ def main(argv: list[str] | None = None) -> int:
     red = reduction(recs, args.out)
     vol = volume_control(runs)
     con = contact(runs, args.out)
-    (args.out / "summary.json").write_text(json.dumps({"records": records, "reduction": red,
+    agree = agreement(runs)
+    (args.out / "summary.json").write_text(json.dumps({"records": records, "reduction": red, "agreement": agree,
                                                        "volume_control": vol, "contact": con}, indent=1))
     plots(runs, args.out)
-    write_markdown(records, red, vol, con, args.out)
+    write_markdown(records, red, vol, con, agree, args.out)
     print(f"[cuff] summary -> {args.out / 'summary.json'}")
     return 0
 
