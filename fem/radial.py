@@ -32,6 +32,26 @@ from materials.energy import strain_energy
 from .scene import ResolvedMaterial, SolverSpec
 from .solver import NewtonSolver, ramp
 
+# The residual of this 1D problem has a round-off floor near 1e-11 relative to its initial
+# value, so convergence is judged on the Newton update (stol) instead.
+_SPEC = SolverSpec(rtol=1e-12, atol=1e-14, max_it=50, petsc={"snes_stol": 1e-13})
+
+
+def _radial_energy(material: ResolvedMaterial, A: float, B: float, k: int, n_elements: int, degree: int,
+                   hoop_fiber: bool):
+    """(mesh, V, w, v, Pi): the 1D space of the radial displacement w(R) and the wall's energy."""
+    mesh = dmesh.create_interval(MPI.COMM_SELF, n_elements, [A, B])
+    V = fem.FunctionSpace(mesh, ("CG", degree))
+    w, v = fem.Function(V), ufl.TestFunction(V)
+    R = ufl.SpatialCoordinate(mesh)[0]
+    lam_t = (R + w) / R
+    F = ufl.as_matrix([[1 + w.dx(0), 0, 0], [0, lam_t, 0], [0, 0, lam_t if k == 2 else 1.0]])
+    # In the principal frame the hoop direction e_theta is the second axis.
+    fibers = [(fib, ufl.as_vector((0.0, 1.0, 0.0))) for fib, _ in material.fibers] if hoop_fiber else []
+    W = strain_energy(F, material.iso, material.vol, fibers)
+    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 2 * degree + 4})
+    return mesh, V, w, v, W * R ** k * dx
+
 
 def radial_inflation(
     material: ResolvedMaterial,
@@ -47,27 +67,13 @@ def radial_inflation(
     NaN from the first pressure above the exact pressure maximum on."""
     k = {"tube": 1, "sphere": 2}[shape]
     A, B = inner_radius_mm, outer_radius_mm
-    mesh = dmesh.create_interval(MPI.COMM_SELF, n_elements, [A, B])
-    V = fem.FunctionSpace(mesh, ("CG", degree))
-    w, v = fem.Function(V), ufl.TestFunction(V)
-    R = ufl.SpatialCoordinate(mesh)[0]
-    lam_t = (R + w) / R
-    F = ufl.as_matrix([[1 + w.dx(0), 0, 0], [0, lam_t, 0], [0, 0, lam_t if k == 2 else 1.0]])
-    # In the principal frame the hoop direction e_theta is the second axis.
-    fibers = [(fib, ufl.as_vector((0.0, 1.0, 0.0))) for fib, _ in material.fibers] if hoop_fiber else []
-    W = strain_energy(F, material.iso, material.vol, fibers)
+    mesh, V, w, v, Pi = _radial_energy(material, A, B, k, n_elements, degree, hoop_fiber)
     p = fem.Constant(mesh, PETSc.ScalarType(0.0))
     inner = dmesh.locate_entities_boundary(mesh, 0, lambda x: np.isclose(x[0], A))
     tags = dmesh.meshtags(mesh, 0, inner, np.full(len(inner), 1, dtype=np.int32))
-    md = {"quadrature_degree": 2 * degree + 4}
-    dx = ufl.Measure("dx", domain=mesh, metadata=md)
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags)
-    Pi = W * R ** k * dx
     res = ufl.derivative(Pi, w, v) - p * (A + w) ** k * v * ds(1)
-    # The residual of this 1D problem has a round-off floor near 1e-11 relative to its
-    # initial value, so convergence is judged on the Newton update (stol) instead.
-    spec = SolverSpec(rtol=1e-12, atol=1e-14, max_it=50, petsc={"snes_stol": 1e-13})
-    solver = NewtonSolver(res, ufl.derivative(res, w, ufl.TrialFunction(V)), w, [], spec)
+    solver = NewtonSolver(res, ufl.derivative(res, w, ufl.TrialFunction(V)), w, [], _SPEC)
     inner_dof = fem.locate_dofs_geometrical(V, lambda x: np.isclose(x[0], A))
     out = []
     p_now = 0.0
@@ -105,21 +111,12 @@ def radial_pressure(
     which pass the pressure maximum of a neo-Hookean sphere."""
     k = {"tube": 1, "sphere": 2}[shape]
     A, B = inner_radius_mm, outer_radius_mm
-    mesh = dmesh.create_interval(MPI.COMM_SELF, n_elements, [A, B])
-    V = fem.FunctionSpace(mesh, ("CG", degree))
-    w, v = fem.Function(V), ufl.TestFunction(V)
-    R = ufl.SpatialCoordinate(mesh)[0]
-    lam_t = (R + w) / R
-    F = ufl.as_matrix([[1 + w.dx(0), 0, 0], [0, lam_t, 0], [0, 0, lam_t if k == 2 else 1.0]])
-    fibers = [(fib, ufl.as_vector((0.0, 1.0, 0.0))) for fib, _ in material.fibers]
-    W = strain_energy(F, material.iso, material.vol, fibers)
-    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 2 * degree + 4})
-    res = ufl.derivative(W * R ** k * dx, w, v)
+    mesh, V, w, v, Pi = _radial_energy(material, A, B, k, n_elements, degree, True)
+    res = ufl.derivative(Pi, w, v)
     inner_dof = fem.locate_dofs_geometrical(V, lambda x: np.isclose(x[0], A))
     w_a = fem.Constant(mesh, PETSc.ScalarType(0.0))
     bc = fem.dirichletbc(w_a, inner_dof, V)
-    spec = SolverSpec(rtol=1e-12, atol=1e-14, max_it=50, petsc={"snes_stol": 1e-13})
-    solver = NewtonSolver(res, ufl.derivative(res, w, ufl.TrialFunction(V)), w, [bc], spec)
+    solver = NewtonSolver(res, ufl.derivative(res, w, ufl.TrialFunction(V)), w, [bc], _SPEC)
     form = fem.form(res)
     out, w_now = [], 0.0
     for r_a in deformed_inner_radii_mm:

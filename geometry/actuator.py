@@ -20,10 +20,9 @@ model is cut on its mid-plane z = 0, the plane of bending.
 
 from __future__ import annotations
 
-import math
-
 from .errors import require
 from .gmsh_io import Tags, register
+from .grid import fragment_boxes, outer_faces, physical_groups, transfinite
 
 
 def validate_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16.0, length_mm: float = 100.0,
@@ -73,41 +72,26 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
                  yc + wc_mm / 2, yc + wf_mm / 2 - fiber_layer_mm, yc + wf_mm / 2, wo_mm})
     zpos = [wc_mm / 2, wf_mm / 2 - fiber_layer_mm, wf_mm / 2, wo_mm / 2]
     zs = sorted({0.0, *zpos} if half else {*zpos, *(-z for z in zpos)})
-    boxes, kinds = [], []
+    cells = []
     for x0, x1, tip in ((0.0, L, False), (L, Lt, True)):
         for y0, y1 in zip(ys, ys[1:]):
             for z0, z1 in zip(zs, zs[1:]):
                 kind = region_of(0.5 * (y0 + y1), 0.5 * (z0 + z1), tip, wc_mm, wf_mm, wo_mm, scl_thickness_mm,
                                  fiber_layer_mm)
-                boxes.append((3, occ.addBox(x0, y0, z0, x1 - x0, y1 - y0, z1 - z0)))
-                kinds.append(kind)
-    out, mapping = occ.fragment(boxes, [])
-    occ.synchronize()
-    volumes: dict[str, list[int]] = {}
-    for kind, children in zip(kinds, mapping):
-        for _, child in children:
-            volumes.setdefault(kind, []).append(child)
+                cells.append((kind, (x0, y0, z0, x1, y1, z1)))
+    volumes = fragment_boxes(cells)
     # The channel is the cavity: remove its boxes (recursive: their unshared faces go too).
     occ.remove([(3, t) for t in volumes.pop("channel")], recursive=True)
     occ.synchronize()
 
-    # Structured divisions: every curve is one grid interval along one axis.
+    # Structured divisions: axial curves by the axial size, cross-section ones by the mesh size.
     h_cross, h_axial = mesh_size_mm, axial_size_factor * mesh_size_mm
-    for dim, c in gmsh.model.getEntities(1):
-        x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(dim, c)
-        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
-        length, h = (dx, h_axial) if dx > max(dy, dz) else (max(dy, dz), h_cross)
-        gmsh.model.mesh.setTransfiniteCurve(c, max(1, math.ceil(length / h - 1e-9)) + 1)
-    for _, s in gmsh.model.getEntities(2):
-        gmsh.model.mesh.setTransfiniteSurface(s)
-    for _, v in gmsh.model.getEntities(3):
-        gmsh.model.mesh.setTransfiniteVolume(v)
+    transfinite(lambda dx, dy, dz: (dx, h_axial) if dx > max(dy, dz) else (max(dy, dz), h_cross))
 
     tol = 1e-6 * wo_mm
     facets: dict[str, list[int]] = {k: [] for k in ("cavity", "base", "tip", "bottom", "tip_bottom", "top", "side",
                                                      "sym")}
-    all_vols = [(3, v) for vs in volumes.values() for v in vs]
-    for _, s in gmsh.model.getBoundary(all_vols, combined=True, oriented=False):
+    for s in outer_faces(volumes):
         x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(2, s)
         cx, cy, cz = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (z0 + z1)
         if abs(x1 - x0) < tol and abs(cx) < tol:
@@ -124,15 +108,7 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
             facets["side"].append(s)
         else:
             facets["cavity"].append(s)  # every other outer face bounds the channel
-    order = ["inner", "fiber", "outer", "scl", "cap"]
-    ctags = {}
-    for i, name in enumerate(order):
-        ctags[name] = gmsh.model.addPhysicalGroup(3, volumes[name], i + 1)
-        gmsh.model.setPhysicalName(3, ctags[name], name)
-    ftags = {}
-    for i, (name, ents) in enumerate((k, v) for k, v in facets.items() if v):
-        ftags[name] = gmsh.model.addPhysicalGroup(2, ents, 100 + i)
-        gmsh.model.setPhysicalName(2, ftags[name], name)
+    ctags, ftags = physical_groups(volumes, ["inner", "fiber", "outer", "scl", "cap"], facets)
     lines = {"tip_nose_bottom": {"x": Lt, "y": 0.0}, "neutral_line": {"y": 0.0, "z": 0.0}}
     return Tags(cells=ctags, facets=ftags, lines=lines)
 

@@ -24,10 +24,9 @@ even number of chambers or one chamber).
 
 from __future__ import annotations
 
-import math
-
 from .errors import require
 from .gmsh_io import Tags, register
+from .grid import fragment_boxes, outer_faces, physical_groups, transfinite
 
 MODELS = ("single", "A", "B")
 
@@ -81,7 +80,6 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
     """Grid boxes of the solid cells, fragmented, meshed transfinitely and tagged."""
     import gmsh
 
-    occ = gmsh.model.occ
     W, H, w = chamber_width_mm, chamber_height_mm, wall_mm
     cw = channel_width_mm if model == "A" else 0.0
     centres = chamber_centres(model, chambers, W, gap_mm)
@@ -122,40 +120,24 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
             return "air"
         return "wall"
 
-    boxes, kinds = [], []
+    cells = []
     for xa, xb in zip(xs, xs[1:]):
         for ya, yb in zip(ys, ys[1:]):
             for za, zb in zip(zs, zs[1:]):
                 r = kind(0.5 * (xa + xb), 0.5 * (ya + yb), 0.5 * (za + zb))
                 if r is not None and r != "air":
-                    boxes.append((3, occ.addBox(xa, ya, za, xb - xa, yb - ya, zb - za)))
-                    kinds.append(r)
-    _, mapping = occ.fragment(boxes, [])
-    occ.synchronize()
-    volumes: dict[str, list[int]] = {}
-    for r, children in zip(kinds, mapping):
-        for _, child in children:
-            volumes.setdefault(r, []).append(child)
+                    cells.append((r, (xa, ya, za, xb, yb, zb)))
+    volumes = fragment_boxes(cells)
 
     # Structured divisions: in-plane curves by the mesh size, through-thickness ones by
     # thickness_size_mm (default: one element through each layer, P2 carries the bending).
-    for _, c in gmsh.model.getEntities(1):
-        xa, ya, za, xb, yb, zb = gmsh.model.getBoundingBox(1, c)
-        dz = zb - za
-        length = max(xb - xa, yb - ya, dz)
-        h = thickness_size_mm if dz >= length else mesh_size_mm
-        gmsh.model.mesh.setTransfiniteCurve(c, max(1, math.ceil(length / h - 1e-9)) + 1)
-    for _, s in gmsh.model.getEntities(2):
-        gmsh.model.mesh.setTransfiniteSurface(s)
-    for _, v in gmsh.model.getEntities(3):
-        gmsh.model.mesh.setTransfiniteVolume(v)
+    transfinite(lambda dx, dy, dz: (dz, thickness_size_mm) if dz >= max(dx, dy) else (max(dx, dy), mesh_size_mm))
 
     # Facets by what lies on their other side.
     tol = 1e-6 * W
     x_max = max(centres) + W / 2
     facets: dict[str, list[int]] = {k: [] for k in ("cavity", "edge", "bottom", "top", "free", "sym_x", "sym_y")}
-    all_vols = [(3, v) for vs in volumes.values() for v in vs]
-    for _, s in gmsh.model.getBoundary(all_vols, combined=True, oriented=False):
+    for s in outer_faces(volumes):
         xa, ya, za, xb, yb, zb = gmsh.model.getBoundingBox(2, s)
         c = [0.5 * (xa + xb), 0.5 * (ya + yb), 0.5 * (za + zb)]
         axis = min(range(3), key=lambda i: (xb - xa, yb - ya, zb - za)[i])
@@ -179,15 +161,7 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
             facets["edge"].append(s)  # the outer perimeter: the paper's fixed support
         else:
             facets["free"].append(s)  # chamber sides facing a gap, the base between chambers
-    order = ["base", "wall", "top"]
-    ctags = {}
-    for i, name in enumerate(order):
-        ctags[name] = gmsh.model.addPhysicalGroup(3, volumes[name], i + 1)
-        gmsh.model.setPhysicalName(3, ctags[name], name)
-    ftags = {}
-    for i, (name, ents) in enumerate((k, v) for k, v in facets.items() if v):
-        ftags[name] = gmsh.model.addPhysicalGroup(2, ents, 100 + i)
-        gmsh.model.setPhysicalName(2, ftags[name], name)
+    ctags, ftags = physical_groups(volumes, ["base", "wall", "top"], facets)
     # The top face's line across the chambers at mid-height: the inflation profile.
     return Tags(cells=ctags, facets=ftags, lines={"top_centre_line": {"y": 0.0, "z": z3}})
 

@@ -1,0 +1,66 @@
+"""Shared steps of the structured builders (actuator, cuff): a solid made of axis-aligned grid
+boxes, fragmented into one conforming model and meshed transfinitely, so a thin layer gets
+exactly the divisions asked for.  Call inside a Gmsh session (rank 0)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+
+Box = tuple[float, float, float, float, float, float]
+
+
+def fragment_boxes(cells: Iterable[tuple[str, Box]]) -> dict[str, list[int]]:
+    """Boxes (region, (x0, y0, z0, x1, y1, z1)) fragmented together: region -> volume tags."""
+    import gmsh
+
+    occ = gmsh.model.occ
+    boxes, kinds = [], []
+    for region, (x0, y0, z0, x1, y1, z1) in cells:
+        boxes.append((3, occ.addBox(x0, y0, z0, x1 - x0, y1 - y0, z1 - z0)))
+        kinds.append(region)
+    _, mapping = occ.fragment(boxes, [])
+    occ.synchronize()
+    volumes: dict[str, list[int]] = {}
+    for region, children in zip(kinds, mapping):
+        for _, child in children:
+            volumes.setdefault(region, []).append(child)
+    return volumes
+
+
+def transfinite(division: Callable[[float, float, float], tuple[float, float]]) -> None:
+    """Every curve is one grid interval along one axis: ``division(dx, dy, dz)`` of its extents
+    gives (length, target size); the curve gets ceil(length / size) elements."""
+    import gmsh
+
+    for _, c in gmsh.model.getEntities(1):
+        x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(1, c)
+        length, h = division(x1 - x0, y1 - y0, z1 - z0)
+        gmsh.model.mesh.setTransfiniteCurve(c, max(1, math.ceil(length / h - 1e-9)) + 1)
+    for _, s in gmsh.model.getEntities(2):
+        gmsh.model.mesh.setTransfiniteSurface(s)
+    for _, v in gmsh.model.getEntities(3):
+        gmsh.model.mesh.setTransfiniteVolume(v)
+
+
+def physical_groups(volumes: dict[str, list[int]], order: list[str],
+                    facets: dict[str, list[int]]) -> tuple[dict[str, int], dict[str, int]]:
+    """Named physical groups: volumes in ``order`` tagged 1, 2, ...; non-empty facet groups 100, 101, ..."""
+    import gmsh
+
+    ctags, ftags = {}, {}
+    for i, name in enumerate(order):
+        ctags[name] = gmsh.model.addPhysicalGroup(3, volumes[name], i + 1)
+        gmsh.model.setPhysicalName(3, ctags[name], name)
+    for i, (name, ents) in enumerate((k, v) for k, v in facets.items() if v):
+        ftags[name] = gmsh.model.addPhysicalGroup(2, ents, 100 + i)
+        gmsh.model.setPhysicalName(2, ftags[name], name)
+    return ctags, ftags
+
+
+def outer_faces(volumes: dict[str, list[int]]) -> list[int]:
+    """The boundary surfaces of the union of all volumes."""
+    import gmsh
+
+    all_vols = [(3, v) for vs in volumes.values() for v in vs]
+    return [s for _, s in gmsh.model.getBoundary(all_vols, combined=True, oriented=False)]
