@@ -19,7 +19,9 @@ that size in a 65 x 190 mm wall carries no load.
 Like the actuator, the solid is a union of grid boxes, fragmented and meshed transfinitely
 (structured tets): a thin layer gets exactly the divisions asked for.  ``symmetry = "quarter"``
 keeps x >= 0, y >= 0 (the planes x = 0 and y = 0 are symmetry planes of every model with an
-even number of chambers or one chamber).
+even number of chambers or one chamber).  ``periodic`` (single chamber only) adds half a gap of
+base on each side and tags its end faces ``period``: with u_x = 0 there, it is one inner
+chamber of an endless row, the reduced model of the cuff's inner chambers.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ MODELS = ("single", "A", "B")
 def validate_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: float = 65.0,
                   chamber_height_mm: float = 190.0, gap_mm: float = 10.0, wall_mm: float = 1.0,
                   base_mm: float = 3.0, depth_mm: float = 3.0, top_mm: float = 2.0, channel_width_mm: float = 6.0,
-                  symmetry: str = "quarter", thickness_size_mm: float = 3.0) -> None:
+                  symmetry: str = "quarter", thickness_size_mm: float = 3.0, periodic: bool = False) -> None:
     require(model in MODELS, f"geometry.model = '{model}' must be one of {', '.join(MODELS)}")
     require(isinstance(chambers, int) and chambers >= 1, f"geometry.chambers = {chambers} must be a positive integer")
     for name, v in (("chamber_width_mm", chamber_width_mm), ("chamber_height_mm", chamber_height_mm),
@@ -49,6 +51,7 @@ def validate_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm:
         require(0 < channel_width_mm and channel_width_mm + 2 * wall_mm < chamber_height_mm - 2 * wall_mm,
                 f"geometry.channel_width_mm = {channel_width_mm} must be positive and fit inside the chamber "
                 f"height ({chamber_height_mm - 4 * wall_mm} mm with its walls)")
+    require(not periodic or model == "single", f"geometry.periodic applies to model 'single', not '{model}'")
     require(symmetry in ("quarter", "none"), f"geometry.symmetry = '{symmetry}' must be 'quarter' or 'none'")
     n = 1 if model == "single" else chambers
     require(symmetry == "none" or n % 2 == 0 or n == 1,
@@ -76,7 +79,8 @@ def cavity_volume_mm3(*, model: str = "single", chambers: int = 6, chamber_width
 def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: float = 65.0,
                chamber_height_mm: float = 190.0, gap_mm: float = 10.0, wall_mm: float = 1.0, base_mm: float = 3.0,
                depth_mm: float = 3.0, top_mm: float = 2.0, channel_width_mm: float = 6.0,
-               symmetry: str = "quarter", thickness_size_mm: float = 3.0, mesh_size_mm: float = 4.0) -> Tags:
+               symmetry: str = "quarter", thickness_size_mm: float = 3.0, periodic: bool = False,
+               mesh_size_mm: float = 4.0) -> Tags:
     """Grid boxes of the solid cells, fragmented, meshed transfinitely and tagged."""
     import gmsh
 
@@ -87,6 +91,8 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
     quarter = symmetry == "quarter"
 
     xs = {c + s for c in centres for s in (-W / 2, -W / 2 + w, W / 2 - w, W / 2)}
+    if periodic:  # one chamber of an endless row: half a gap of base on each side
+        xs |= {-(W + gap_mm) / 2, (W + gap_mm) / 2}
     ys = {-H / 2, -H / 2 + w, H / 2 - w, H / 2} | ({-cw / 2 - w, -cw / 2, cw / 2, cw / 2 + w} if cw else set())
     if quarter:
         xs = {x for x in xs | {0.0} if x >= 0}
@@ -135,8 +141,9 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
 
     # Facets by what lies on their other side.
     tol = 1e-6 * W
-    x_max = max(centres) + W / 2
-    facets: dict[str, list[int]] = {k: [] for k in ("cavity", "edge", "bottom", "top", "free", "sym_x", "sym_y")}
+    x_max = max(centres) + W / 2 + (gap_mm / 2 if periodic else 0.0)
+    facets: dict[str, list[int]] = {k: [] for k in ("cavity", "edge", "bottom", "top", "free", "sym_x", "sym_y",
+                                                     "period")}
     for s in outer_faces(volumes):
         xa, ya, za, xb, yb, zb = gmsh.model.getBoundingBox(2, s)
         c = [0.5 * (xa + xb), 0.5 * (ya + yb), 0.5 * (za + zb)]
@@ -157,6 +164,8 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
             facets["bottom"].append(s)
         elif axis == 2 and abs(c[2] - z3) < tol:
             facets["top"].append(s)  # the face that meets the leg
+        elif periodic and axis == 0 and abs(abs(c[0]) - x_max) < tol:
+            facets["period"].append(s)  # mid-gap plane of a periodic row of chambers
         elif (axis == 0 and abs(abs(c[0]) - x_max) < tol) or (axis == 1 and abs(abs(c[1]) - H / 2) < tol):
             facets["edge"].append(s)  # the outer perimeter: the paper's fixed support
         else:

@@ -39,6 +39,8 @@ def runs_wanted() -> dict[str, tuple[Path, str]]:
         out[f"chamber_coarse_{sil}"] = (chamber, "coarse")
         for m in "AB":
             out[f"cuff{m}_{sil}"] = (CASES / f"cuff{m}_{sil}.toml", "coarse")
+    for sil in ("sylgard184", "a15"):
+        out[f"periodic_chamber_{sil}"] = (CASES / f"periodic_chamber_{sil}.toml", "coarse")
     out["shell_chamber_sylgard184"] = (CASES / "shell_chamber_sylgard184.toml", "coarse")
     out["shell_cuffB_sylgard184"] = (CASES / "shell_cuffB_sylgard184.toml", "coarse")
     out["volume_sylgard184"] = (CASES / "chamber_volume_sylgard184.toml", "fast")
@@ -70,8 +72,8 @@ def record(name: str, run: dict[str, Any], fidelity: str) -> dict[str, Any]:
         rec["max_deformation_mm"] = max(s["inflation_mm"] for s in h)
         rec["air_volume_mL_at_120mmHg"] = at_target(h, "air_volume_mL")
         rec["t_reached_s"] = h[-1]["t"]
-        if h[-1]["t"] >= 37.0 - 1e-9:
-            rec["deformation_after_cycle_mm"] = h[-1]["inflation_mm"]
+        if h[-1]["t"] >= 37.0 - 1e-9 and "added_volume0_mL" not in h[-1] and h[-1]["pressure_mmHg"] == 0.0:
+            rec["deformation_after_cycle_mm"] = h[-1]["inflation_mm"]  # back at 0 mmHg: gravity sag only
     return rec
 
 
@@ -100,7 +102,8 @@ def reduction(records: dict[str, dict[str, Any]], out: Path) -> dict[str, Any]:
                 "dofs_ratio": (f.get("dofs") or 0) / (r.get("dofs") or 1),
                 "wall_ratio": (f.get("wall_s") or 0) / (r.get("wall_s") or 1),
                 "per_chamber_full_mm": per_chamber(out / full, 23.0)}
-    res = {"perimeter_support": {s: pair(f"chamber_coarse_{s}", f"cuffB_{s}") for s in SILICONES},
+    res = {"perimeter_support": {s: pair(f"periodic_chamber_{s}", f"cuffB_{s}") for s in ("sylgard184", "a15")},
+           "clamped_chamber_vs_cuff": {s: pair(f"chamber_coarse_{s}", f"cuffB_{s}") for s in SILICONES},
            "shell_support": pair("shell_chamber_sylgard184", "shell_cuffB_sylgard184"),
            "model_A_vs_B": {s: pair(f"cuffB_{s}", f"cuffA_{s}") for s in SILICONES},
            "mesh_fast_vs_coarse": {s: pair(f"chamber_{s}", f"chamber_coarse_{s}") for s in SILICONES}}
@@ -253,7 +256,9 @@ def write_markdown(records: list[dict[str, Any]], red: dict[str, Any], vol: dict
     lines += ["", "## Reduced (one quarter chamber) vs full cuff (Model B, quarter by symmetry)", "",
               "| support | material | chamber mm | cuff mm | difference | DOFs ratio | wall ratio |",
               "| --- | --- | --- | --- | --- | --- | --- |"]
-    for sup, pairs in (("perimeter", red["perimeter_support"]), ("shell", {"sylgard184": red["shell_support"]})):
+    for sup, pairs in (("perimeter, periodic chamber", red["perimeter_support"]),
+                       ("perimeter, clamped chamber", red["clamped_chamber_vs_cuff"]),
+                       ("shell, periodic chamber", {"sylgard184": red["shell_support"]})):
         for s, p in pairs.items():
             lines.append(f"| {sup} | {SILICONES[s]} | {f(p['reduced_mm'])} | {f(p['full_mm'])} | "
                          f"{f(p['difference_rel'], '+.1%')} | {p['dofs_ratio']:.1f} | {p['wall_ratio']:.1f} |")

@@ -45,7 +45,7 @@ def test_tagged_volumes_and_air_match_hand_computation(model, symmetry):
     for name, v in hand_volumes(model, 6).items():
         assert integrate(mesh, 1.0 * dx(tags.cells[name])) == pytest.approx(f * v, rel=1e-10), name
     wanted = {"cavity", "edge", "bottom", "top"} | ({"sym_x", "sym_y"} if symmetry == "quarter" else set())
-    assert wanted <= set(tags.facets) and set(tags.facets) <= wanted | {"free"}
+    assert wanted <= set(tags.facets) and set(tags.facets) <= wanted | {"free", "period"}
     # The enclosed air from the cavity walls (divergence theorem) against the hand formula.
     u = fem.Function(fem.VectorFunctionSpace(mesh, ("CG", 1)))
     air = integrate(mesh, cavity_volume_form(u, ufl.Identity(3), ufl.FacetNormal(mesh), ds(tags.facets["cavity"])))
@@ -53,6 +53,17 @@ def test_tagged_volumes_and_air_match_hand_computation(model, symmetry):
     # The bottom face is the whole footprint; the top face the chambers (and channel roofs).
     assert integrate(mesh, 1.0 * ds(tags.facets["bottom"])) == pytest.approx(
         f * hand_volumes(model, 6)["base"] / BASE, rel=1e-10)
+
+
+def test_periodic_chamber_carries_half_gaps():
+    """The reduced model of an inner chamber: half a gap of base each side, end faces 'period'."""
+    mesh, ct, ft, tags = create_mesh("cuff", {"model": "single", "periodic": True}, 8.0, 1)
+    dx = ufl.Measure("dx", domain=mesh, subdomain_data=ct)
+    ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft)
+    assert integrate(mesh, 1.0 * dx(tags.cells["base"])) == pytest.approx((W + GAP) * H * BASE / 4, rel=1e-10)
+    assert integrate(mesh, 1.0 * ds(tags.facets["period"])) == pytest.approx(BASE * H / 2, rel=1e-10)
+    with pytest.raises(GeometryError, match="periodic applies to model 'single'"):
+        builder("cuff").validate(model="B", periodic=True)
 
 
 def test_enclosed_volume_of_a_homogeneously_deformed_cavity():
