@@ -130,9 +130,9 @@ class ResultFolder:
         facet's cell), its deformed centroid (mm), deformed area (mm^2) and the contact pressure
         int k <g>_+ dA / int da (kPa): the force the penalty transmits through that facet per
         deformed area, the same quadrature that enforces it.  Returns the peak and the count."""
-        from .qoi import contact_facet_pressure
+        from .qoi import ContactFacets
 
-        cells, centroids, area, p_kPa = contact_facet_pressure(mech)
+        _, centroids, area, p_kPa = ContactFacets(mech)()
         data = self.comm.gather(np.hstack([centroids, area[:, None], p_kPa[:, None]]), root=0)
         if self.comm.rank != 0:
             return {}

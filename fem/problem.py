@@ -72,6 +72,7 @@ class Contact:
     axis: int
     plane: float
     penetration: ufl.core.expr.Expr
+    pressure: ufl.core.expr.Expr  # k <g>_+, the penalty traction per reference area (MPa)
     ds: ufl.Measure
     deformed_area: ufl.core.expr.Expr  # |J F^-T N|, da / dA
 
@@ -181,8 +182,8 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     volume_control = None
     for i, spec in enumerate(scene.pressures):
         p = fem.Constant(mesh, PETSc.ScalarType(0.0))
-        walls = sum((ds(fid) for fid in facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces)[1:]),
-                    ds(facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces)[0]))
+        ids = facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces)
+        walls = sum((ds(fid) for fid in ids[1:]), ds(ids[0]))
         R = R + follower_pressure(p, F, N, v, walls)
         pressures.append((p, spec))
         if spec.control == "volume":
@@ -194,18 +195,17 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         cs = scene.contact
         fid = facet_ids("scene.contact.surface", [cs.surface])[0]
         axis = COMPONENTS[cs.axis]
-        mesh.topology.create_connectivity(mesh.topology.dim - 1, mesh.topology.dim)
-        on = fem.locate_dofs_topological(V, mesh.topology.dim - 1, facet_tags.find(fid))
-        X = V.tabulate_dof_coordinates()[on, axis]
+        X = V.tabulate_dof_coordinates()[surface_nodes(V, facet_tags, fid), axis]
         top = mesh.comm.allreduce(float(X.max()) if X.size else -np.inf, op=MPI.MAX)
         plane = top + cs.gap_mm
         g = ufl.SpatialCoordinate(mesh)[axis] + u[axis] - plane
         # Penalty energy (k/2) <g>_+^2 per reference area: its variation is the traction k <g>_+
         # along -axis; its second variation k H(g) is the tangent (exact for Newton).
-        Pi_c = 0.5 * cs.penalty_MPa_per_mm * ufl.conditional(ufl.gt(g, 0.0), g, 0.0) ** 2 * ds(fid)
+        g_pos = ufl.conditional(ufl.gt(g, 0.0), g, 0.0)
+        Pi_c = 0.5 * cs.penalty_MPa_per_mm * g_pos ** 2 * ds(fid)
         R = R + ufl.derivative(Pi_c, u, v)
-        contact = Contact(cs, axis, plane, g, ds(fid), ufl.sqrt(ufl.dot(deformed_area_normal(F, N),
-                                                                        deformed_area_normal(F, N))))
+        n = deformed_area_normal(F, N)
+        contact = Contact(cs, axis, plane, g, cs.penalty_MPa_per_mm * g_pos, ds(fid), ufl.sqrt(ufl.dot(n, n)))
     dR = ufl.derivative(R, u, du)
 
     fdim = mesh.topology.dim - 1
@@ -231,6 +231,15 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F, R, dR, bcs,
                      pressures, materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
                      volume_control, contact)
+
+
+def surface_nodes(V: fem.FunctionSpace, facet_tags: dmesh.MeshTags, tag: int) -> np.ndarray:
+    """The owned nodes (block dofs) of V on the facets tagged ``tag``."""
+    mesh = V.mesh
+    fdim = mesh.topology.dim - 1
+    mesh.topology.create_connectivity(fdim, fdim + 1)
+    nodes = fem.locate_dofs_topological(V, fdim, facet_tags.find(tag))
+    return nodes[nodes < V.dofmap.index_map.size_local]
 
 
 def line_marker(where: str, name: str, tags) -> object:

@@ -16,7 +16,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from .errors import SceneError
-from .problem import Mechanics, cavity_volume_form, deformed_area_normal
+from .problem import Mechanics, cavity_volume_form, deformed_area_normal, surface_nodes
 from .scene import COMPONENTS, QoISpec
 
 
@@ -141,10 +141,7 @@ def _max_component(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], f
     """Largest displacement component u_axis (mm, signed) over the nodes of a surface, e.g. the
     inflation height of a chamber's top face."""
     i = _single_axis(spec, where)
-    fdim = mech.mesh.topology.dim - 1
-    mech.mesh.topology.create_connectivity(fdim, fdim + 1)
-    nodes = fem.locate_dofs_topological(mech.V, fdim, mech.facet_tags.find(_surface(mech, spec, where)))
-    nodes = nodes[nodes < mech.V.dofmap.index_map.size_local]
+    nodes = surface_nodes(mech.V, mech.facet_tags, _surface(mech, spec, where))
     comm = mech.mesh.comm
 
     def value() -> float:
@@ -154,50 +151,51 @@ def _max_component(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], f
     return value
 
 
-def contact_facet_pressure(mech: Mechanics) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+class ContactFacets:
     """Per owned cell with a contact-surface facet: (cells, deformed centroid (n x 3, mm),
     deformed area (mm^2), contact pressure (kPa) = int k <g>_+ dA / int da).  Integrals with a
     DG0 test function over the contact surface, so the pressure is the one the penalty's
-    quadrature transmits (nodal gaps of P2 oscillate between its quadrature points)."""
-    c = mech.contact
-    Q = fem.FunctionSpace(mech.mesh, ("DG", 0))
-    w = ufl.TestFunction(Q)
-    pos = ufl.conditional(ufl.gt(c.penetration, 0.0), c.penetration, 0.0)
-    x = ufl.SpatialCoordinate(mech.mesh) + mech.u
-    forms = [c.spec.penalty_MPa_per_mm * pos * w * c.ds, c.deformed_area * w * c.ds] + \
-        [x[i] * c.deformed_area * w * c.ds for i in range(3)]
-    n_owned = Q.dofmap.index_map.size_local
-    vals = []
-    for f in forms:
-        vec = fpetsc.assemble_vector(fem.form(f))
-        vals.append(vec.array[:n_owned].copy())  # DG0: a cell's facets are integrated in that cell
-        vec.destroy()
-    force, area = vals[0], vals[1]
-    cells = np.flatnonzero(area > 0)
-    centroids = np.column_stack([v[cells] / area[cells] for v in vals[2:]])
-    return cells, centroids, area[cells], 1e3 * force[cells] / area[cells]
+    quadrature transmits (nodal gaps of P2 oscillate between its quadrature points).  The
+    forms are compiled once; call after every converged step."""
+
+    def __init__(self, mech: Mechanics) -> None:
+        c = mech.contact
+        Q = fem.FunctionSpace(mech.mesh, ("DG", 0))
+        w = ufl.TestFunction(Q)
+        x = ufl.SpatialCoordinate(mech.mesh) + mech.u
+        self.forms = [fem.form(f * w * c.ds) for f in
+                      (c.pressure, c.deformed_area, *(x[i] * c.deformed_area for i in range(3)))]
+        self.n_owned = Q.dofmap.index_map.size_local
+
+    def __call__(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        vals = []
+        for f in self.forms:
+            vec = fpetsc.assemble_vector(f)
+            vals.append(vec.array[: self.n_owned].copy())  # DG0: a cell's facets integrate into that cell
+            vec.destroy()
+        force, area = vals[0], vals[1]
+        cells = np.flatnonzero(area > 0)
+        centroids = np.column_stack([v[cells] / area[cells] for v in vals[2:]])
+        return cells, centroids, area[cells], 1e3 * force[cells] / area[cells]
 
 
 def _contact(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
     """Contact with the rigid obstacle of [contact]: ``axes`` names the quantity:
     'force' (N, total normal force on the obstacle), 'area' (mm^2, deformed area in contact),
     'mean' (kPa, force / area), 'peak' (kPa, the largest facet pressure, see
-    ``contact_facet_pressure``), 'penetration' (mm, largest g at a node of the surface)."""
+    ``ContactFacets``), 'penetration' (mm, largest g at a node of the surface)."""
     c = mech.contact
     if c is None:
         raise SceneError(f"{where}: the scene has no [contact]")
     what = spec.axes
     if what not in ("force", "area", "mean", "peak", "penetration"):
         raise SceneError(f"{where}.axes: '{what}' must be force, area, mean, peak or penetration for contact")
-    k, scale = c.spec.penalty_MPa_per_mm, c.spec.scale
+    scale = c.spec.scale
     active = ufl.conditional(ufl.gt(c.penetration, 0.0), 1.0, 0.0)
-    force = fem.form(k * ufl.conditional(ufl.gt(c.penetration, 0.0), c.penetration, 0.0) * c.ds)
+    force = fem.form(c.pressure * c.ds)
     area = fem.form(active * c.deformed_area * c.ds)
     comm = mech.mesh.comm
-    fdim = mech.mesh.topology.dim - 1
-    mech.mesh.topology.create_connectivity(fdim, fdim + 1)
-    nodes = fem.locate_dofs_topological(mech.V, fdim, mech.facet_tags.find(mech.facet_names[c.spec.surface]))
-    nodes = nodes[nodes < mech.V.dofmap.index_map.size_local]
+    nodes = surface_nodes(mech.V, mech.facet_tags, mech.facet_names[c.spec.surface])
     X = mech.V.tabulate_dof_coordinates()[nodes, c.axis]
 
     def total(form) -> float:
@@ -214,8 +212,10 @@ def _contact(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
     if what == "mean":
         return lambda: (1e3 * total(force) / a) if (a := total(area)) > 0 else 0.0
     if what == "peak":
+        facets = ContactFacets(mech)
+
         def peak() -> float:
-            p = contact_facet_pressure(mech)[3]
+            p = facets()[3]
             return comm.allreduce(float(p.max()) if p.size else 0.0, op=MPI.MAX)
         return peak
     return max_gap

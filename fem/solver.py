@@ -248,23 +248,14 @@ class VolumeControlledNewton(NewtonSolver):
         self.r = fpetsc.create_vector(control.dR_dp)
         self.c = fpetsc.create_vector(control.dvolume)
         self.ksp: PETSc.KSP | None = None
-        self.last_iterations = 0
         super().__init__(R, dR, u, bcs, spec, min_jacobian=min_jacobian)
 
     def reset(self) -> None:
-        """A fresh KSP/LU, and the pressure back at its last converged value."""
+        """A fresh SNES (its KSP/LU does the two solves), and the pressure back at its last
+        converged value."""
         super().reset()
-        if self.ksp is not None:
-            self.ksp.destroy()
-        opts = PETSc.Options()
-        keys = {k: v for k, v in base_petsc_options(self.spec).items() if not k.startswith("snes_")}
-        for k, v in keys.items():
-            opts[self.prefix + k] = v
-        self.ksp = PETSc.KSP().create(self.comm)
-        self.ksp.setOptionsPrefix(self.prefix)
+        self.ksp = self.snes.getKSP()
         self.ksp.setOperators(self.A)
-        self.ksp.setFromOptions()
-        self._pending_options += [self.prefix + k for k in keys]
         self.control.p.value = self.p_converged
 
     def _vector(self, vec: PETSc.Vec, form: Any) -> PETSc.Vec:
@@ -297,7 +288,6 @@ class VolumeControlledNewton(NewtonSolver):
                 tol = max(self.spec.atol, self.spec.rtol * abs(float(p.value)) * self.r.norm())
                 if res_norm <= tol and abs(C) <= self.spec.rtol * abs(ctl.target_mm3):
                     self.p_converged = float(p.value)
-                    self.last_iterations = it
                     self._release_options()
                     wall = time.perf_counter() - t_start
                     return NewtonResult(True, it, res_norm, "converged_bordered", 2 * it,
@@ -306,25 +296,24 @@ class VolumeControlledNewton(NewtonSolver):
                     break
                 self._jacobian(None, self.x, self.A, self.A)
                 self._vector(self.c, ctl.dvolume)
-                self.ksp.solve(-self.b, a)
-                self.ksp.solve(-self.r, b)
+                self.b.scale(-1.0)  # both right-hand sides are reassembled next iteration
+                self.r.scale(-1.0)
+                self.ksp.solve(self.b, a)
+                self.ksp.solve(self.r, b)
                 cb = self.c.dot(b)
                 if cb == 0.0 or not math.isfinite(cb):
                     return self._fail(it, res_norm, "singular bordered system (c . b = 0)")
                 dp = (-C - self.c.dot(a)) / cb
+                # The update, in the pre-check's convention x_new = x - y: y = -(a + dp b).
                 a.copy(du)
                 du.axpy(dp, b)
-                for _ in range(30):  # det F > 0 guard, as in the pressure-controlled solver
-                    self.x.copy(self.u.vector)
-                    self.u.vector.axpy(1.0, du)
-                    self.u.x.scatter_forward()
-                    if self.min_jacobian is None or self.min_jacobian(self.u) > 0.0:
-                        break
-                    du.scale(0.5)
-                    dp *= 0.5
-                    self.cuts += 1
-                self.u.vector.copy(self.x)
-                p.value = float(p.value) + dp
+                du.scale(-1.0)
+                cuts = self.cuts
+                if self.min_jacobian is not None:
+                    self._domain_precheck(self.x, du)  # halves y until det F > 0
+                self.x.axpy(-1.0, du)
+                self._sync(self.x)
+                p.value = float(p.value) + dp * 0.5 ** (self.cuts - cuts)
         except PETSc.Error as exc:
             return self._fail(0, math.inf, f"PETSc error {exc.ierr}")
         finally:

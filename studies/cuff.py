@@ -77,11 +77,14 @@ def record(name: str, run: dict[str, Any], fidelity: str) -> dict[str, Any]:
     return rec
 
 
-def per_chamber(folder: Path, t: float, width: float = 65.0, pitch: float = 75.0) -> list[float]:
-    """Inflation (max u_z on the top face's centre line) of each meshed chamber at time t."""
+def per_chamber(folder: Path, t: float) -> list[float]:
+    """Inflation (max u_z on the top face's centre line) of each meshed chamber at time t, with
+    the chamber width and gap the run's sidecar records."""
     path = folder / "profile_uz_mm_line.csv"
     if not path.exists():
         return []
+    geo = json.loads((folder / "sidecar.json").read_text())["geometry"]
+    width, pitch = geo["chamber_width_mm"], geo["chamber_width_mm"] + geo["gap_mm"]
     rows = [r for r in csv.DictReader(path.open()) if abs(float(r["t"]) - t) < 1e-9]
     X = np.array([float(r["X_mm"]) for r in rows])
     uz = np.array([float(r["uz_mm"]) for r in rows])
