@@ -106,7 +106,7 @@ def run_scene(
         breaks = tuple(t for p in scene.pressures for t, _ in p.points)
         result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
                       on_converged, should_stop, None if quiet else (lambda m: _say(comm, False, m)),
-                      min_jacobian=min_j, breakpoints=breaks)
+                      min_jacobian=min_j, easy_iterations=scene.solver.easy_iterations, breakpoints=breaks)
         t_solve = time.perf_counter()
 
         rows = []
@@ -171,7 +171,8 @@ def run_scene(
                      "dofs": mech.dofs, "element": f"P{fid.degree}"},
             "ranks": comm.size, "versions": versions(), "wall_s": wall,
             "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
-            "domain_cuts": solver.cuts, "steps": len(rows), "error_rel_max": error_rel,
+            "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),
+            "error_rel_max": error_rel,
             "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
         })
         if status == "incomplete":

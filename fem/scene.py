@@ -165,6 +165,11 @@ class SolverSpec:
     atol: float = 1e-9
     max_it: int = 30
     line_search: str = "basic"
+    # Reuse the factorized tangent at iteration k >= 2 when ||R_k|| <= ratio min(||R_0||, ||R_{k-1}||)
+    # (a chord step where Newton already contracts fast); 0 rebuilds it every iteration.
+    jacobian_reuse_ratio: float = 0.0
+    # The load step grows by 1.5x after a solve of at most this many Newton iterations.
+    easy_iterations: int = 5
     petsc: dict[str, Any] = field(default_factory=dict)
 
 
@@ -459,6 +464,10 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         _fail("scene.solver.linear", f"'{solver.linear}' must be 'mumps' or 'gamg'")
     if solver.line_search not in ("basic", "bt", "cp", "l2"):
         _fail("scene.solver.line_search", f"'{solver.line_search}' must be one of basic, bt, cp, l2")
+    if not 1 <= solver.easy_iterations <= solver.max_it:
+        _fail("scene.solver.easy_iterations", f"{solver.easy_iterations} must be in [1, max_it = {solver.max_it}]")
+    if not 0.0 <= solver.jacobian_reuse_ratio < 1.0:
+        _fail("scene.solver.jacobian_reuse_ratio", f"{solver.jacobian_reuse_ratio} must be in [0, 1)")
     qois = tuple(_build(f"scene.qoi[{i}]", QoISpec, q) for i, q in enumerate(data.get("qoi", [])))
     gravity = None
     if "gravity" in data:

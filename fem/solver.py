@@ -1,7 +1,9 @@
 """One quasi-static nonlinear solver for every scene.
 
-``NewtonSolver`` wraps PETSc SNES (Newton with a backtracking line search) around the
-residual and tangent forms of a problem.  ``ramp`` drives a load parameter t from
+``NewtonSolver`` wraps PETSc SNES (Newton; full steps unless the scene names a line search,
+trial updates halved until det F > 0, a divergence test that fails a step as soon as the
+residual grows past its first two values, optional chord iterations) around the residual
+and tangent forms of a problem.  ``ramp`` drives a load parameter t from
 t_start to t_end with adaptive steps: it grows the step after easy solves, halves it
 after a failed one (no convergence, non-finite residual, det F <= 0 at a quadrature
 point), rebuilds the solver after a failure, and stops below dt_min with a report of the
@@ -46,7 +48,7 @@ def base_petsc_options(spec: SolverSpec) -> dict[str, Any]:
         # (a stalled line search) must not count as converged.
         "snes_stol": 0.0,
         "snes_max_it": spec.max_it,
-        # Follower loads and extrapolated predictors can raise ||R|| in the first iterations.
+        # Divergence is judged by NewtonSolver._converged (growth past the first two residuals).
         "snes_divergence_tolerance": -1,
         "snes_max_fail": 0,
     }
@@ -114,6 +116,8 @@ class NewtonSolver:
         if spec.linear == "gamg":
             self.A.setNearNullSpace(rigid_body_modes(u.function_space))
         self.timers = {"assemble_s": 0.0}
+        self._history: list[float] = []  # ||R_k|| of the current solve
+        self.reused = 0  # chord iterations (factorization reused), over the solver's life
         self.snes: PETSc.SNES | None = None
         self.reset()
 
@@ -135,6 +139,7 @@ class NewtonSolver:
         if self.min_jacobian is not None:
             snes.setLineSearchPreCheck(self._domain_precheck)
         snes.setFromOptions()
+        snes.setConvergenceTest(self._converged)
         snes.getKSP().setFromOptions()
         self._pending_options = [prefix + k for k in options]
         self.snes = snes
@@ -151,6 +156,28 @@ class NewtonSolver:
 
     def options(self) -> dict[str, Any]:
         return base_petsc_options(self.spec)
+
+    def _converged(self, snes: PETSc.SNES, it: int, norms: tuple[float, float, float]) -> int:
+        """Converged when ||R_k|| <= max(atol, rtol ||R_0||) (PETSc's test with stol = 0).
+
+        Failed early when, from the second iteration on, ||R_k|| exceeds both ||R_0|| and
+        ||R_1||: Newton has then left its basin of attraction.  The first iterate may raise
+        the residual (a follower load, the linear step of the first load increment), so it
+        is exempt.  In the monitored bending-actuator runs no step that grew past that bound
+        ever converged, and stopping there saves most of the max_it iterations of a failed step.
+        """
+        fnorm = norms[2]
+        if it == 0:
+            self._history = [fnorm]
+            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS if fnorm <= self.spec.atol else 0
+        self._history.append(fnorm)
+        if fnorm <= self.spec.atol:
+            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
+        if fnorm <= self.spec.rtol * self._history[0]:
+            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_RELATIVE
+        if it >= 2 and fnorm > max(self._history[0], self._history[1]):
+            return PETSc.SNES.ConvergedReason.DIVERGED_DTOL
+        return PETSc.SNES.ConvergedReason.ITERATING
 
     def _domain_precheck(self, x: PETSc.Vec, y: PETSc.Vec) -> bool:
         """Halve the Newton update y (x_new = x - y) until det F > 0 at every quadrature point.
@@ -187,6 +214,13 @@ class NewtonSolver:
         self.timers["assemble_s"] += time.perf_counter() - t0
 
     def _jacobian(self, snes: PETSc.SNES, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat) -> None:
+        h = self._history
+        if snes is not None and len(h) >= 3 and h[-1] <= self.spec.jacobian_reuse_ratio * min(h[0], h[-2]):
+            # Chord step: an untouched matrix keeps PETSc's factorization.  Near the solution
+            # the tangent changes little, so the contraction stays linear and fast, and the
+            # convergence test still judges the true residual.
+            self.reused += 1
+            return
         t0 = time.perf_counter()
         self._sync(x)
         A.zeroEntries()

@@ -209,11 +209,12 @@ class Volumetric:
 class Fiber:
     """Fiber family: W_f = E/8 (I4 - 1)^2, for I4 > 1 only when ``tension_only`` (threads).
 
-    A tension-only family has a kink in its tangent at I4 = 1.  A reinforcement that sits
-    where the fiber strain stays near zero (a fabric layer on the neutral axis of a bending
-    actuator) would switch on and off between Newton iterates; such a layer is better
-    modelled with ``tension_only = False`` (a fabric bonded in silicone resists both ways
-    in its plane).
+    A tension-only family has a kink in its tangent at I4 = 1, which Newton crosses without
+    harm as long as the step is not cut by a merit-function line search.  A family that also
+    resists compression (``tension_only = False``) is a stiff film on a soft substrate: under
+    compressive strain of order (E_substrate / E)^(2/3) it wrinkles, and a model with such a
+    film shows the near-singular tangents of that instability; threads and fabrics buckle
+    out of their plane instead, so they are tension-only.
 
     I4 = a0 . C a0 is the squared stretch along the unit reference direction a0.  The
     small-strain stiffness along a0 is E (smeared modulus of the fiber layer: fiber

@@ -166,8 +166,8 @@ def sensitivity_variants(base: Path, out: Path) -> dict[str, Path]:
     stiffer = {"law": "power_law", "a_kPa": 1.2 * p["a_kPa"], "b": p["b"], "c_kPa": 1.2 * p["c_kPa"], "d": p["d"]}
     changes = {
         "length_plus20pct": "[geometry]\nlength_mm = 120.0\n",
-        "scl_E_plus20pct": "[materials.scl]\nfibers = [{ E_MPa = 120.0, direction = \"x\", tension_only = false },"
-                      " { E_MPa = 120.0, direction = \"z\", tension_only = false }]\n",
+        "scl_E_plus20pct": "[materials.scl]\nfibers = [{ E_MPa = 120.0, direction = \"x\", tension_only = true },"
+                      " { E_MPa = 120.0, direction = \"z\", tension_only = true }]\n",
         "fiber_E_plus20pct": "[materials.fiber]\nfibers = [{ E_MPa = 120.0, direction = \"square_hoop_x\" }]\n",
         "silicone_a_c_plus20pct": "".join(
             f"[materials.{r}]\npreset = \"\"\nlaw = \"power_law\"\n" + "".join(

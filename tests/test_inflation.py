@@ -4,6 +4,8 @@ pressure, against the 1D radial solution of the same energy (fem/radial.py).
 Bounds (solver-core issue): inner-radius stretch within 0.5 % at fast, 0.05 % at accurate.
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -95,6 +97,17 @@ def test_iterative_solver_gives_the_direct_answer(tmp_path):
     direct = run(variant("tube_neohooke"), tmp_path, "lu").steps
     iterative = run(variant("tube_neohooke", edit=gamg), tmp_path, "gamg").steps
     assert iterative[-1]["inner_radius_mm"] == pytest.approx(direct[-1]["inner_radius_mm"], rel=1e-7)
+
+
+def test_chord_iterations_reach_the_newton_answer(tmp_path):
+    """solver.jacobian_reuse_ratio reuses the factorized tangent once Newton contracts: the
+    path changes, the converged state must not (both meet the same residual tolerance)."""
+    def chord(d):
+        d["solver"] = {**d.get("solver", {}), "jacobian_reuse_ratio": 0.5}
+    newton = run(variant("tube_yeoh"), tmp_path, "newton")
+    reuse = run(variant("tube_yeoh", edit=chord), tmp_path, "chord")
+    assert json.loads((reuse.folder / "sidecar.json").read_text())["chord_iterations"] > 0
+    assert reuse.steps[-1]["inner_radius_mm"] == pytest.approx(newton.steps[-1]["inner_radius_mm"], rel=1e-7)
 
 
 @pytest.mark.slow
