@@ -158,26 +158,31 @@ class NewtonSolver:
         return base_petsc_options(self.spec)
 
     def _converged(self, snes: PETSc.SNES, it: int, norms: tuple[float, float, float]) -> int:
-        """Converged when ||R_k|| <= max(atol, rtol ||R_0||) (PETSc's test with stol = 0).
+        """PETSc's default test (||R_k|| <= max(atol, rtol ||R_0||), or a step ||dx|| < stol ||x||),
+        with the tolerances read from the SNES, so option overrides hold; plus an early failure.
 
-        Failed early when, from the second iteration on, ||R_k|| exceeds both ||R_0|| and
+        A step fails as soon as, from the second iteration on, ||R_k|| exceeds both ||R_0|| and
         ||R_1||: Newton has then left its basin of attraction.  The first iterate may raise
         the residual (a follower load, the linear step of the first load increment), so it
         is exempt.  In the monitored bending-actuator runs no step that grew past that bound
         ever converged, and stopping there saves most of the max_it iterations of a failed step.
         """
-        fnorm = norms[2]
+        xnorm, ynorm, fnorm = norms
+        rtol, atol, stol, _ = snes.getTolerances()
+        reason = PETSc.SNES.ConvergedReason
         if it == 0:
             self._history = [fnorm]
-            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS if fnorm <= self.spec.atol else 0
+            return reason.CONVERGED_FNORM_ABS if fnorm <= atol else reason.ITERATING
         self._history.append(fnorm)
-        if fnorm <= self.spec.atol:
-            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
-        if fnorm <= self.spec.rtol * self._history[0]:
-            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_RELATIVE
+        if fnorm <= atol:
+            return reason.CONVERGED_FNORM_ABS
+        if fnorm <= rtol * self._history[0]:
+            return reason.CONVERGED_FNORM_RELATIVE
+        if ynorm < stol * xnorm:
+            return reason.CONVERGED_SNORM_RELATIVE
         if it >= 2 and fnorm > max(self._history[0], self._history[1]):
-            return PETSc.SNES.ConvergedReason.DIVERGED_DTOL
-        return PETSc.SNES.ConvergedReason.ITERATING
+            return reason.DIVERGED_DTOL
+        return reason.ITERATING
 
     def _domain_precheck(self, x: PETSc.Vec, y: PETSc.Vec) -> bool:
         """Halve the Newton update y (x_new = x - y) until det F > 0 at every quadrature point.
