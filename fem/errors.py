@@ -1,8 +1,8 @@
 """User-facing errors.  The CLI prints each as one line and exits non-zero."""
 
+from scenes.errors import SceneError
 
-class SceneError(ValueError):
-    """A scene file that cannot be run: unknown key, bad value, missing field."""
+__all__ = ["ConvergenceError", "SceneError"]
 
 
 class ConvergenceError(RuntimeError):

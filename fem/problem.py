@@ -21,10 +21,11 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from materials.energy import strain_energy
+from materials.resolve import ResolvedMaterial, resolve_material
+from scenes import COMPONENTS, Fidelity, Scene
 
 from .errors import SceneError
 from .fibers import fiber_direction
-from .scene import COMPONENTS, Fidelity, ResolvedMaterial, Scene, resolve_material
 
 
 def deformed_area_normal(F, N):

@@ -15,9 +15,10 @@ from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from scenes import COMPONENTS, PRESSURE_UNITS_TO_MPA, QoISpec
+
 from .errors import SceneError
 from .problem import Mechanics, cavity_volume_form, deformed_area_normal, surface_nodes
-from .scene import COMPONENTS, QoISpec
 
 
 def _surface(mech: Mechanics, spec: QoISpec, where: str) -> int:
@@ -73,7 +74,6 @@ def _max_displacement(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[]
 
 def _pressure(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
     """The applied pressure of the first load, in the unit of its scene field."""
-    from .scene import PRESSURE_UNITS_TO_MPA
 
     if not mech.pressures:
         raise SceneError(f"{where}: the scene has no [[pressure]] load")
@@ -251,6 +251,12 @@ KINDS = {"mean_radius": _mean_radius, "mean_displacement": _mean_displacement,
          "max_displacement": _max_displacement, "pressure": _pressure, "tip_angle": _tip_angle,
          "reaction": _reaction, "line_deflection": LineDeflection, "cavity_volume": _cavity_volume,
          "max_component": _max_component, "contact": _contact}
+
+
+# What each kind reads from its [[qoi]] table besides name and kind (checked before meshing).
+KIND_NEEDS = {"mean_radius": ("surface",), "mean_displacement": ("surface",), "tip_angle": ("surface",),
+              "reaction": ("bc",), "line_deflection": ("line",), "cavity_volume": ("surface",),
+              "max_component": ("surface",)}
 
 
 def build_qois(mech: Mechanics) -> dict[str, Callable[[], float]]:

@@ -28,8 +28,9 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from materials.energy import strain_energy
+from materials.resolve import ResolvedMaterial
+from scenes import SolverSpec
 
-from .scene import ResolvedMaterial, SolverSpec
 from .solver import NewtonSolver, ramp
 
 # The residual of this 1D problem has a round-off floor near 1e-11 relative to its initial

@@ -11,14 +11,16 @@ from typing import Any
 
 from mpi4py import MPI
 
-from geometry import create_mesh
+from geometry import GeometryError, create_mesh
+from materials.resolve import resolve_material
+from scenes import PRESSURE_UNITS_TO_MPA, Scene
 
 from .errors import SceneError
 from .output import ResultFolder, check_out, command_line, project_version, versions
 from .problem import build_mechanics
 from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation, radial_pressure, reference_radius
-from .scene import PRESSURE_UNITS_TO_MPA, Scene, load_scene, resolve_material
+from .scene import load_scene
 from .solver import MinDetF, NewtonSolver, VolumeControlledNewton, ramp
 
 
@@ -71,7 +73,11 @@ def run_scene(
     why = comm.bcast(check_out(final_out) if comm.rank == 0 else None, root=0)
     if why:  # before meshing: a refused --out costs nothing
         raise SceneError(why)
-    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order, comm)
+    try:
+        mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
+                                         comm, say=None if quiet else print)
+    except GeometryError as exc:  # name the fidelity whose mesh size it is
+        raise GeometryError(str(exc).replace("fidelity.", f"scene.fidelity.{fid_name}.", 1)) from None
     t_mesh = time.perf_counter()
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
     qois = build_qois(mech)

@@ -27,8 +27,9 @@ from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from scenes import SolverSpec
+
 from .errors import SceneError
-from .scene import SolverSpec
 
 _SOLVER_COUNT = [0]
 

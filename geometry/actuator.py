@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 
 from .errors import require
-from .gmsh_io import Tags, register
+from .gmsh_io import TagNames, Tags, register
 from .grid import fragment_boxes, outer_faces, physical_groups, transfinite
 
 
@@ -108,7 +108,7 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
 
     # Structured divisions: axial curves by the axial size, cross-section ones by the mesh size.
     h_cross, h_axial = mesh_size_mm, axial_size_factor * mesh_size_mm
-    transfinite(lambda dx, dy, dz: (dx, h_axial) if dx > max(dy, dz) else (max(dy, dz), h_cross))
+    n_cells = transfinite(lambda dx, dy, dz: (dx, h_axial) if dx > max(dy, dz) else (max(dy, dz), h_cross))
 
     tol = 1e-6 * wo_mm
     facets: dict[str, list[int]] = {k: [] for k in ("cavity", "base", "tip", "bottom", "tip_bottom", "top", "side",
@@ -136,7 +136,15 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
             facets["cavity"].append(s)  # every other outer face bounds the channel
     ctags, ftags = physical_groups(volumes, ["inner", "fiber", "outer", "scl", "cap"], facets)
     lines = {"tip_nose_bottom": {"x": x_end, "y": 0.0}, "neutral_line": {"y": 0.0, "z": 0.0}}
-    return Tags(cells=ctags, facets=ftags, lines=lines)
+    return Tags(cells=ctags, facets=ftags, lines=lines, cells_expected=n_cells)
 
 
-register("actuator", validate_actuator, build_actuator, takes_mesh_size=True)
+def names_actuator(*, half: bool = True, fixation_mm: float = 0.0, **_: object) -> TagNames:
+    """The regions, surfaces and lines ``build_actuator`` tags (only non-empty surfaces are)."""
+    facets = ["cavity", "base", "tip", "bottom", "tip_bottom", "top", "side"]
+    facets += ["sym"] * half + ["fixation"] * (fixation_mm > 0)
+    return TagNames(cells=("inner", "fiber", "outer", "scl", "cap"), facets=tuple(facets),
+                    lines=("tip_nose_bottom", "neutral_line"))
+
+
+register("actuator", validate_actuator, build_actuator, names_actuator, takes_mesh_size=True)

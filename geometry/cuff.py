@@ -27,7 +27,7 @@ chamber of an endless row, the reduced model of the cuff's inner chambers.
 from __future__ import annotations
 
 from .errors import require
-from .gmsh_io import Tags, register
+from .gmsh_io import TagNames, Tags, register
 from .grid import fragment_boxes, outer_faces, physical_groups, transfinite
 
 MODELS = ("single", "A", "B")
@@ -137,7 +137,8 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
 
     # Structured divisions: in-plane curves by the mesh size, through-thickness ones by
     # thickness_size_mm (default: one element through each layer, P2 carries the bending).
-    transfinite(lambda dx, dy, dz: (dz, thickness_size_mm) if dz >= max(dx, dy) else (max(dx, dy), mesh_size_mm))
+    n_cells = transfinite(lambda dx, dy, dz: (dz, thickness_size_mm) if dz >= max(dx, dy)
+                          else (max(dx, dy), mesh_size_mm))
 
     # Facets by what lies on their other side.
     tol = 1e-6 * W
@@ -172,7 +173,17 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
             facets["free"].append(s)  # chamber sides facing a gap, the base between chambers
     ctags, ftags = physical_groups(volumes, ["base", "wall", "top"], facets)
     # The top face's line across the chambers at mid-height: the inflation profile.
-    return Tags(cells=ctags, facets=ftags, lines={"top_centre_line": {"y": 0.0, "z": z3}})
+    return Tags(cells=ctags, facets=ftags, lines={"top_centre_line": {"y": 0.0, "z": z3}}, cells_expected=n_cells)
 
 
-register("cuff", validate_cuff, build_cuff, takes_mesh_size=True)
+def names_cuff(*, model: str = "single", chambers: int = 6, symmetry: str = "quarter", periodic: bool = False,
+               **_: object) -> TagNames:
+    """The regions, surfaces and lines ``build_cuff`` tags: symmetry planes only for a quarter,
+    ``period`` only for a periodic chamber, ``free`` (faces towards a gap) only where a gap is."""
+    n = 1 if model == "single" else chambers
+    facets = ["cavity", "edge", "bottom", "top"]
+    facets += ["free"] * (n > 1 or periodic) + ["sym_x", "sym_y"] * (symmetry == "quarter") + ["period"] * periodic
+    return TagNames(cells=("base", "wall", "top"), facets=tuple(facets), lines=("top_centre_line",))
+
+
+register("cuff", validate_cuff, build_cuff, names_cuff, takes_mesh_size=True)

@@ -28,6 +28,18 @@ class Tags:
     cells: dict[str, int]
     facets: dict[str, int]
     lines: dict[str, dict[str, float]] = field(default_factory=dict)
+    cells_expected: int = 0  # a structured builder's exact tetrahedron count, known before meshing
+
+
+@dataclass(frozen=True)
+class TagNames:
+    """The names a builder declares for given dimensions, known without Gmsh: a scene's
+    references are checked against them before meshing (tests/test_geometry.py checks that
+    ``build`` returns exactly these)."""
+
+    cells: tuple[str, ...]
+    facets: tuple[str, ...]
+    lines: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -35,6 +47,7 @@ class Builder:
     name: str
     validate: Callable[..., None]
     build: Callable[..., Tags]
+    names: Callable[..., TagNames]
     doc: str = ""
     takes_mesh_size: bool = False  # a structured builder sets its own divisions
 
@@ -42,9 +55,9 @@ class Builder:
 BUILDERS: dict[str, Builder] = {}
 
 
-def register(name: str, validate: Callable[..., None], build: Callable[..., Tags],
+def register(name: str, validate: Callable[..., None], build: Callable[..., Tags], names: Callable[..., TagNames],
              takes_mesh_size: bool = False) -> Builder:
-    b = Builder(name, validate, build, (build.__doc__ or "").strip(), takes_mesh_size)
+    b = Builder(name, validate, build, names, (build.__doc__ or "").strip(), takes_mesh_size)
     BUILDERS[name] = b
     return b
 
@@ -80,26 +93,89 @@ def mesh_options(gmsh: Any, mesh_size_mm: float, order: int) -> None:
     gmsh.option.setNumber("Mesh.SecondOrderLinear", 0)
 
 
-def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int, gmsh: Any) -> Tags:
+# Rank 0's peak memory while Gmsh makes a second-order mesh, per tetrahedron (measured with
+# getrusage: 0.50 kB on the structured actuator at 0.4 mm, 460k cells; 0.84 kB on the
+# unstructured sphere at 0.6 mm, 82k cells); the solve needs far more per cell than this.
+GMSH_BYTES_PER_CELL = 1000
+# An unstructured mesh of target size h has about 6 V / h^3 tetrahedra as h -> 0 (measured
+# 5.2-6.1 on the tube and sphere; thin features make coarse meshes denser).
+UNSTRUCTURED_CELLS_PER_H3 = 6.0
+
+
+def physical_memory_bytes() -> int:
+    import os
+
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def expected_cells(tags: Tags, gmsh: Any, mesh_size_mm: float) -> int:
+    """The structured builders' exact count, else about 6 V / h^3 from the CAD volume."""
+    if tags.cells_expected:
+        return tags.cells_expected
+    volume = sum(gmsh.model.occ.getMass(3, v) for _, v in gmsh.model.getEntities(3))
+    return int(UNSTRUCTURED_CELLS_PER_H3 * volume / mesh_size_mm ** 3)
+
+
+def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int, gmsh: Any,
+              say: Callable[[str], None] | None = None) -> Tags:
     tags = b.build(**dims, mesh_size_mm=mesh_size_mm) if b.takes_mesh_size else b.build(**dims)
+    cells = expected_cells(tags, gmsh, mesh_size_mm)
+    need, have = cells * GMSH_BYTES_PER_CELL, physical_memory_bytes()
+    if need > 0.5 * have:  # refuse before Gmsh allocates it (and the machine starts to swap)
+        raise GeometryError(f"fidelity.mesh_size_mm = {mesh_size_mm}: about {cells:.3g} cells, "
+                            f"{need / 2 ** 30:.0f} GiB for Gmsh alone, more than half of this machine's "
+                            f"{have / 2 ** 30:.0f} GiB; "
+                            "use a larger mesh size")
+    if say is not None:
+        say(f"meshing '{b.name}' at {mesh_size_mm:g} mm: {'' if tags.cells_expected else 'about '}{cells:,} cells, "
+            f"about {need / 2 ** 20:,.0f} MiB for Gmsh")
     mesh_options(gmsh, mesh_size_mm, order)
-    gmsh.model.mesh.generate(3)
-    if order > 1:
-        gmsh.model.mesh.setOrder(order)
+    with default_signals():
+        gmsh.model.mesh.generate(3)
+        if order > 1:
+            gmsh.model.mesh.setOrder(order)
     return tags
 
 
-def _check_tags(tags: Tags, gmsh: Any) -> None:
-    """Every named group must exist and own elements: a missing tag is a builder bug."""
+@contextlib.contextmanager
+def default_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM end the process at once while Gmsh meshes: a Python handler would
+    only run once Gmsh returns (and nothing converged is lost: the run has not started; the
+    next run on the same --out removes the stale lock)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {s: signal.signal(s, signal.SIG_DFL) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
+
+
+def _check_tags(b: Builder, dims: dict[str, Any], tags: Tags, gmsh: Any) -> None:
+    """Every named group must exist, own elements and be one the builder declares (scenes were
+    checked against the declared names): anything else is a builder bug."""
     for dim, group in ((3, tags.cells), (2, tags.facets)):
         for name, tag in group.items():
             ents = gmsh.model.getEntitiesForPhysicalGroup(dim, tag)
             if len(ents) == 0:
                 raise GeometryError(f"geometry: physical group '{name}' is empty")
+    declared = b.names(**dims)
+    for kind, built, names in (("volumes", tags.cells, declared.cells), ("surfaces", tags.facets, declared.facets),
+                               ("lines", tags.lines, declared.lines)):
+        if set(built) != set(names):
+            raise GeometryError(f"geometry '{b.name}': built {kind} {sorted(built)} differ from the declared "
+                                f"{sorted(names)} (a builder bug)")
 
 
-def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, comm: MPI.Comm = MPI.COMM_WORLD):
-    """Mesh builder ``name`` on rank 0 and distribute it: (mesh, cell_tags, facet_tags, Tags)."""
+def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, comm: MPI.Comm = MPI.COMM_WORLD,
+                say: Callable[[str], None] | None = None):
+    """Mesh builder ``name`` on rank 0 and distribute it: (mesh, cell_tags, facet_tags, Tags).
+    ``say`` (rank 0) hears what is being meshed and its expected size."""
     from dolfinx.io import gmshio
 
     b = builder(name)
@@ -111,8 +187,8 @@ def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int
     if comm.rank == 0:
         with gmsh_session(name) as gmsh:
             try:
-                tags = _generate(b, dims, mesh_size_mm, order, gmsh)
-                _check_tags(tags, gmsh)
+                tags = _generate(b, dims, mesh_size_mm, order, gmsh, say)
+                _check_tags(b, dims, tags, gmsh)
             except GeometryError as exc:
                 error = str(exc)
             except Exception as exc:  # Gmsh raises plain Exceptions on CAD failures
@@ -137,7 +213,7 @@ def write_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int,
     path.parent.mkdir(parents=True, exist_ok=True)
     with gmsh_session(name) as gmsh:
         tags = _generate(b, dims, mesh_size_mm, order, gmsh)
-        _check_tags(tags, gmsh)
+        _check_tags(b, dims, tags, gmsh)
         msh = path.with_suffix(".msh")
         gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
         gmsh.write(str(msh))

@@ -28,19 +28,28 @@ def fragment_boxes(cells: Iterable[tuple[str, Box]]) -> dict[str, list[int]]:
     return volumes
 
 
-def transfinite(division: Callable[[float, float, float], tuple[float, float]]) -> None:
+def transfinite(division: Callable[[float, float, float], tuple[float, float]]) -> int:
     """Every curve is one grid interval along one axis: ``division(dx, dy, dz)`` of its extents
-    gives (length, target size); the curve gets ceil(length / size) elements."""
+    gives (length, target size); the curve gets ceil(length / size) elements.  Returns the
+    number of tetrahedra the 3D mesh will have (six per hexahedron: every volume is a grid box
+    whose three edge directions are divided the same way), known before meshing."""
     import gmsh
+
+    def n(dx: float, dy: float, dz: float) -> int:
+        length, h = division(dx, dy, dz)
+        return max(1, math.ceil(length / h - 1e-9))
 
     for _, c in gmsh.model.getEntities(1):
         x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(1, c)
-        length, h = division(x1 - x0, y1 - y0, z1 - z0)
-        gmsh.model.mesh.setTransfiniteCurve(c, max(1, math.ceil(length / h - 1e-9)) + 1)
+        gmsh.model.mesh.setTransfiniteCurve(c, n(x1 - x0, y1 - y0, z1 - z0) + 1)
     for _, s in gmsh.model.getEntities(2):
         gmsh.model.mesh.setTransfiniteSurface(s)
+    cells = 0
     for _, v in gmsh.model.getEntities(3):
         gmsh.model.mesh.setTransfiniteVolume(v)
+        x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(3, v)
+        cells += 6 * n(x1 - x0, 0, 0) * n(0, y1 - y0, 0) * n(0, 0, z1 - z0)
+    return cells
 
 
 def physical_groups(volumes: dict[str, list[int]], order: list[str],

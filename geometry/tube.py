@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from .errors import require
-from .gmsh_io import Tags, register
+from .gmsh_io import TagNames, Tags, register
 
 
 def validate_tube(*, inner_radius_mm: float = 10.0, outer_radius_mm: float = 20.0, height_mm: float = 2.0,
@@ -44,7 +44,9 @@ def build_tube(*, inner_radius_mm: float = 10.0, outer_radius_mm: float = 20.0, 
             groups["sym_y"].append(s)  # plane y = 0
         elif abs(xmax - xmin) < tol:
             groups["sym_x"].append(s)  # plane x = 0
-        elif math.hypot(x, y) < 0.5 * (inner_radius_mm + outer_radius_mm):
+        elif xmax < 0.5 * (inner_radius_mm + outer_radius_mm):
+            # a cylindrical face's radius is its bounding box's x_max (every sector starts at
+            # the +x axis); its centre of mass is no guide: for 180 and 360 deg it lies inside
             groups["inner"].append(s)
         else:
             groups["outer"].append(s)
@@ -96,5 +98,15 @@ def _physical(cells: dict[str, list[int]], facets: dict[str, list[int]]) -> Tags
     return Tags(cells=ctags, facets=ftags)
 
 
-register("tube", validate_tube, build_tube)
-register("sphere", validate_sphere, build_sphere)
+def names_tube(*, sector_deg: float = 90.0, **_: object) -> TagNames:
+    """A full ring has no cut faces, a half ring's both lie on y = 0, a quarter has both planes."""
+    cuts = {90.0: ("sym_y", "sym_x"), 180.0: ("sym_y",)}.get(sector_deg, ())
+    return TagNames(cells=("wall",), facets=("inner", "outer", "bottom", "top", *cuts))
+
+
+def names_sphere(**_: object) -> TagNames:
+    return TagNames(cells=("wall",), facets=("inner", "outer", "sym_x", "sym_y", "sym_z"))
+
+
+register("tube", validate_tube, build_tube, names_tube)
+register("sphere", validate_sphere, build_sphere, names_sphere)

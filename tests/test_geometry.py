@@ -59,3 +59,49 @@ def test_straight_sided_geometry_is_worse():
 def test_bad_tube_dimensions(dims, needle):
     with pytest.raises(GeometryError, match=needle):
         builder("tube").validate(**dims)
+
+
+NAME_VARIANTS = [
+    ("tube", {}), ("tube", {"sector_deg": 180.0}), ("tube", {"sector_deg": 360.0}), ("sphere", {}),
+    ("actuator", {}), ("actuator", {"half": False}), ("actuator", {"fixation_mm": 10.0, "cube_mm": 10.0}),
+    ("cuff", {}), ("cuff", {"periodic": True}), ("cuff", {"symmetry": "none"}), ("cuff", {"model": "A"}),
+    ("cuff", {"model": "B", "symmetry": "none", "chambers": 3}),
+]
+
+
+@pytest.mark.parametrize("name, dims", NAME_VARIANTS)
+def test_declared_names_are_the_built_ones(name, dims):
+    """Scenes are checked before meshing against the names a builder declares: they must be
+    exactly the (non-empty) physical groups and lines its CAD model gets."""
+    from geometry.gmsh_io import gmsh_session
+
+    b = builder(name)
+    declared = b.names(**dims)
+    with gmsh_session(name) as gmsh:
+        tags = b.build(**dims, mesh_size_mm=8.0) if b.takes_mesh_size else b.build(**dims)
+        built = {n: t for n, t in tags.facets.items() if gmsh.model.getEntitiesForPhysicalGroup(2, t).size}
+    assert set(tags.cells) == set(declared.cells)
+    assert set(built) == set(declared.facets)
+    assert set(tags.lines) == set(declared.lines)
+
+
+@pytest.mark.parametrize("name, dims, h", [("actuator", {"fiber_layer_mm": 0.5}, 2.0), ("cuff", {}, 8.0)])
+def test_structured_cell_count_is_known_before_meshing(name, dims, h):
+    """The structured builders count their tetrahedra from the transfinite divisions (six per
+    grid box cell); the mesh-size guard relies on it."""
+    from geometry.gmsh_io import gmsh_session, mesh_options
+
+    b = builder(name)
+    with gmsh_session(name) as gmsh:
+        tags = b.build(**dims, mesh_size_mm=h)
+        mesh_options(gmsh, h, 1)
+        gmsh.model.mesh.generate(3)
+        n = sum(len(gmsh.model.mesh.getElements(3, v)[1][0]) for _, v in gmsh.model.getEntities(3))
+    assert tags.cells_expected == n
+
+
+def test_mesh_size_too_small_is_refused_before_meshing():
+    """0.03 mm on the actuator would be about 1e9 cells: refused with the estimate before Gmsh
+    meshes (the check sits between the CAD model and mesh generation)."""
+    with pytest.raises(GeometryError, match=r"fidelity.mesh_size_mm = 0.03: about .* cells, .* GiB for Gmsh"):
+        create_mesh("actuator", {"fiber_layer_mm": 0.5}, 0.03, 2)

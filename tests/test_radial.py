@@ -7,7 +7,8 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 from fem.radial import radial_inflation
-from fem.scene import MaterialSpec, resolve_material
+from materials.resolve import resolve_material
+from scenes import MaterialSpec
 
 A, B = 10.0, 20.0
 

@@ -1,0 +1,340 @@
+"""The scene schema: frozen dataclasses of a scene's tables and their strict conversion from TOML.
+
+This layer is pure Python: it imports neither dolfinx, basix, ufl nor the geometry builders, so a
+scene can be read, checked and rewritten anywhere (a study's driver, a notebook, CI without
+FEniCSx).  What needs those libraries (the builder's dimensions and tag names, the quadrature
+rule, the material laws) is checked by ``fem.scene.check_scene`` before anything is meshed.
+
+Every field carries its unit in its name (``_mm``, ``_MPa``, ``_kPa``, ``_s``).  An unknown
+key, a missing key or a value of the wrong type or range fails with one line naming the
+field, e.g. ``scene.fidelity.fast.mesh_size_mm = -1 must be positive``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+from .errors import SceneError
+
+# Pressure units accepted at the boundary; inside everything is MPa.
+PRESSURE_UNITS_TO_MPA = {"MPa": 1.0, "kPa": 1e-3, "Pa": 1e-6, "mmHg": 133.322387415e-6, "psi": 6.894757e-3}
+COMPONENTS = {"x": 0, "y": 1, "z": 2}
+
+
+def fail(where: str, msg: str) -> typing.NoReturn:
+    raise SceneError(f"{where}: {msg}")
+
+
+def positive(where: str, v: float) -> None:
+    if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        fail(where, f"{v!r} must be a positive number")
+
+
+# --------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Fidelity:
+    mesh_size_mm: float
+    degree: int = 2
+    quadrature_degree: int = 4
+    geometry_order: int = 2
+    dt_initial: float = 0.1
+    dt_min: float = 1e-4
+    dt_max: float = 0.25
+
+    def check(self, where: str) -> None:
+        positive(f"{where}.mesh_size_mm", self.mesh_size_mm)
+        if self.degree not in (1, 2):
+            fail(f"{where}.degree", f"{self.degree} must be 1 or 2")
+        if not 1 <= self.quadrature_degree <= 8:
+            fail(f"{where}.quadrature_degree", f"{self.quadrature_degree} must be in 1..8")
+        if self.geometry_order not in (1, 2):
+            fail(f"{where}.geometry_order", f"{self.geometry_order} must be 1 or 2")
+        for name in ("dt_initial", "dt_min", "dt_max"):
+            positive(f"{where}.{name}", getattr(self, name))
+        if not self.dt_min <= self.dt_initial <= self.dt_max:
+            fail(where, f"need dt_min <= dt_initial <= dt_max, got {self.dt_min}, {self.dt_initial}, {self.dt_max}")
+
+
+@dataclass(frozen=True)
+class FiberSpec:
+    """A fiber family: smeared modulus, direction field, and its tilt from the hoop toward the
+    axis, given either as an angle (``pitch_deg``) or as the helix's axial advance per turn
+    (``lead_mm``, negative for the other hand; the angle is atan(lead / perimeter) on the
+    fiber wall, so the scene states the thread pitch, not a derived angle)."""
+
+    E_MPa: float
+    direction: str
+    pitch_deg: float = 0.0
+    lead_mm: float = 0.0
+    tension_only: bool = True
+
+
+@dataclass(frozen=True)
+class MaterialSpec:
+    law: str = ""
+    preset: str = ""
+    params: dict[str, Any] = field(default_factory=dict)
+    kappa_MPa: float = 0.0
+    kappa_over_mu: float = 0.0
+    on_unstable: str = "warn"
+    density_kg_m3: float = 0.0
+    fibers: tuple[FiberSpec, ...] = ()
+    # Multiplies every stress of the isotropic law (its moduli; kappa_over_mu follows).  1 for
+    # a prediction; only the documented calibration protocol (docs/validation.md) sets it.
+    stress_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class PressureSpec:
+    """Air in a cavity, in one of two modes of the same follower load p J F^-T N:
+    ``control = "pressure"``: p(t) prescribed by ``path`` [[t, p]] in ``unit``;
+    ``control = "volume"``: the added air volume of the device, ``added_volume_mL`` [[t, dV]],
+    is prescribed and p is a global unknown (reported in ``unit``).  The device's air is
+    ``volume_scale`` times the model's cavity (e.g. 4 for a quarter model); ``volume_axes`` as
+    for the cavity_volume QoI."""
+
+    surfaces: tuple[str, ...]
+    path: tuple[tuple[float, float], ...] = ()
+    unit: str = "kPa"
+    control: str = "pressure"
+    added_volume_mL: tuple[tuple[float, float], ...] = ()
+    volume_scale: float = 1.0
+    volume_axes: str = "xyz"  # 'xy' for a cavity between two planes z = const (see cavity_volume)
+
+    @property
+    def points(self) -> tuple[tuple[float, float], ...]:
+        return self.path if self.control == "pressure" else self.added_volume_mL
+
+    def added_volume_mm3(self, t: float) -> float:
+        """Prescribed added air volume (mm^3, whole device) at t."""
+        return 1e3 * _interpolate(self.added_volume_mL, t)
+
+    def value_MPa(self, t: float) -> float:
+        """Piecewise-linear pressure (MPa) at load parameter / time t."""
+        return _interpolate(self.path, t) * PRESSURE_UNITS_TO_MPA[self.unit]
+
+
+def _interpolate(pts: tuple[tuple[float, float], ...], t: float) -> float:
+    """Piecewise-linear value of [[t, value], ...] at t (constant outside)."""
+    if t <= pts[0][0]:
+        return pts[0][1]
+    for (t0, p0), (t1, p1) in zip(pts, pts[1:]):
+        if t <= t1:
+            w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+            return p0 + w * (p1 - p0)
+    return pts[-1][1]
+
+
+@dataclass(frozen=True)
+class BCSpec:
+    """Homogeneous Dirichlet condition on tagged surfaces or on a named line of the geometry."""
+
+    surfaces: tuple[str, ...] = ()
+    line: str = ""
+    fix: tuple[str, ...] = ("x", "y", "z")
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class QoISpec:
+    name: str
+    kind: str
+    surface: str = ""
+    axes: str = "xyz"
+    unit: str = ""
+    bc: str = ""  # the [[bc]] whose reaction a "reaction" QoI sums
+    line: str = ""  # a named line of the geometry (line_deflection)
+    scale: float = 1.0  # e.g. 2 for a force of a half model cut on its symmetry plane
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    linear: str = "mumps"
+    rtol: float = 1e-9
+    atol: float = 1e-9
+    max_it: int = 30
+    line_search: str = "basic"
+    # Reuse the factorized tangent at iteration k >= 2 when ||R_k|| <= ratio min(||R_0||, ||R_{k-1}||)
+    # (a chord step where Newton already contracts fast); 0 rebuilds it every iteration.
+    jacobian_reuse_ratio: float = 0.0
+    # The load step grows by 1.5x after a solve of at most this many Newton iterations.
+    easy_iterations: int = 5
+    petsc: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    kind: str
+    qoi: str
+    n_elements: int = 400
+
+
+@dataclass(frozen=True)
+class StopSpec:
+    """End the ramp (as a success) once the QoI rises above / falls below a value."""
+
+    qoi: str
+    above: float | None = None
+    below: float | None = None
+
+    def reached(self, value: float) -> str | None:
+        if self.above is not None and value > self.above:
+            return f"stop criterion reached: {self.qoi} = {value:.6g} > {self.above:g}"
+        if self.below is not None and value < self.below:
+            return f"stop criterion reached: {self.qoi} = {value:.6g} < {self.below:g}"
+        return None
+
+
+@dataclass(frozen=True)
+class ContactSpec:
+    """Frictionless contact of a surface with a rigid plane normal to ``axis``, ``gap_mm`` beyond
+    the surface's farthest point along +axis (the leg, seen from a flat cuff).
+
+    Penalty method: a traction k <g>_+ along -axis on the reference surface, g the penetration
+    of a surface point beyond the plane, k = ``penalty_MPa_per_mm``.  The penetration at a
+    contact pressure p_c is p_c / k, so k sets the tolerance (k = 100 MPa/mm: 0.16 um at 120 mmHg).
+    ``scale`` multiplies forces and areas of a model cut on symmetry planes."""
+
+    surface: str
+    gap_mm: float
+    penalty_MPa_per_mm: float
+    axis: str = "z"
+    kind: str = "plane"
+    scale: float = 1.0
+
+    def check(self, where: str) -> None:
+        if self.kind != "plane":
+            fail(f"{where}.kind", f"'{self.kind}' must be 'plane' (a rigid plane; the only obstacle so far)")
+        if self.axis not in COMPONENTS:
+            fail(f"{where}.axis", f"'{self.axis}' is not one of x, y, z")
+        if not (math.isfinite(self.gap_mm) and self.gap_mm >= 0):
+            fail(f"{where}.gap_mm", f"{self.gap_mm} must be a non-negative number")
+        positive(f"{where}.penalty_MPa_per_mm", self.penalty_MPa_per_mm)
+        positive(f"{where}.scale", self.scale)
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    description: str
+    default_fidelity: str
+    geometry_builder: str
+    geometry: dict[str, Any]
+    materials: dict[str, MaterialSpec]
+    pressures: tuple[PressureSpec, ...]
+    bcs: tuple[BCSpec, ...]
+    fidelities: dict[str, Fidelity]
+    solver: SolverSpec
+    qois: tuple[QoISpec, ...]
+    gravity_m_s2: tuple[float, float, float] | None = None
+    reference: ReferenceSpec | None = None
+    stop: tuple[StopSpec, ...] = ()
+    contact: ContactSpec | None = None
+    source: str = ""  # the TOML text, for the sidecar
+    path: str = ""
+    data: dict[str, Any] = field(default_factory=dict)  # the resolved tables: `fem rerun` rebuilds from them
+
+    @property
+    def t_end(self) -> float:
+        return max(p.points[-1][0] for p in self.pressures) if self.pressures else 1.0
+
+    def fidelity(self, name: str | None) -> Fidelity:
+        key = name or self.default_fidelity
+        if key not in self.fidelities:
+            raise SceneError(f"--fidelity {key}: scene '{self.name}' defines {', '.join(sorted(self.fidelities))}")
+        return self.fidelities[key]
+
+
+# --------------------------------------------------------------------------------------
+# Strict conversion of TOML tables into the dataclasses above
+# --------------------------------------------------------------------------------------
+def coerce(where: str, tp: Any, value: Any) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            fail(where, f"{value!r} is not a number")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            fail(where, f"{value!r} is not an integer")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            fail(where, f"{value!r} is not true or false")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            fail(where, f"{value!r} is not a string")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list):
+            fail(where, f"{value!r} is not a list")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(coerce(f"{where}[{i}]", args[0], v) for i, v in enumerate(value))
+        if len(value) != len(args):
+            fail(where, f"needs {len(args)} entries, got {len(value)}")
+        return tuple(coerce(f"{where}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
+    if origin is dict:
+        if not isinstance(value, dict):
+            fail(where, f"{value!r} is not a table")
+        return dict(value)
+    if dataclasses.is_dataclass(tp):
+        return build_table(where, tp, value)
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in typing.get_args(tp) if a is not type(None)]
+        return coerce(where, inner[0], value)
+    raise TypeError(f"unsupported field type {tp}")  # a bug in this module, not bad input
+
+
+def build_table(where: str, cls: type, table: Any) -> Any:
+    if not isinstance(table, dict):
+        fail(where, f"{table!r} is not a table")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in table:
+        if key not in fields:
+            fail(f"{where}.{key}", f"unknown key (expected one of {', '.join(fields)})")
+    kwargs = {}
+    for name, f in fields.items():
+        if name in table:
+            kwargs[name] = coerce(f"{where}.{name}", hints[name], table[name])
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            fail(f"{where}.{name}", "missing")
+    return cls(**kwargs)
+
+
+def material_spec(where: str, table: dict[str, Any]) -> MaterialSpec:
+    if not isinstance(table, dict):
+        fail(where, "is not a table")
+    known = {f.name for f in dataclasses.fields(MaterialSpec)} - {"params"}
+    params = {k: v for k, v in table.items() if k not in known}
+    spec = build_table(where, MaterialSpec, {k: v for k, v in table.items() if k in known})
+    spec = dataclasses.replace(spec, params=params)
+    if bool(spec.law) == bool(spec.preset):
+        fail(where, "give exactly one of 'law' (with its parameters) or 'preset'")
+    if spec.preset and params:
+        fail(f"{where}.{next(iter(params))}", "parameters cannot be combined with a preset")
+    if spec.on_unstable not in ("warn", "refuse"):
+        fail(f"{where}.on_unstable", f"'{spec.on_unstable}' must be 'warn' or 'refuse'")
+    if (spec.kappa_MPa > 0) == (spec.kappa_over_mu > 0):
+        fail(where, "give exactly one positive 'kappa_MPa' or 'kappa_over_mu' (volumetric stiffness)")
+    if spec.density_kg_m3 < 0:
+        fail(f"{where}.density_kg_m3", f"{spec.density_kg_m3} must not be negative")
+    if not (math.isfinite(spec.stress_scale) and 0.1 <= spec.stress_scale <= 10.0):
+        fail(f"{where}.stress_scale", f"{spec.stress_scale} must be in [0.1, 10]")
+    for i, fb in enumerate(spec.fibers):
+        if not (fb.E_MPa >= 0 and math.isfinite(fb.E_MPa)):
+            fail(f"{where}.fibers[{i}].E_MPa", f"{fb.E_MPa} must be a non-negative number")
+        if not (math.isfinite(fb.pitch_deg) and math.isfinite(fb.lead_mm)):
+            fail(f"{where}.fibers[{i}]", "pitch_deg and lead_mm must be finite numbers")
+        if fb.pitch_deg and fb.lead_mm:
+            fail(f"{where}.fibers[{i}].lead_mm", "give either pitch_deg or lead_mm, not both")
+    return spec
