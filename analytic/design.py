@@ -102,7 +102,7 @@ class BendingDesign:
         Geometry from [geometry]; the SCL modulus from the first fiber family of
         materials.scl; the thread pitch from the |lead_mm| of materials.fiber's first family;
         the tip extension from cap_mm + cube_mm."""
-        from fem.scene import load_scene_data
+        from scenes import load_scene_data
 
         data, _ = load_scene_data(path)
         g, mats = data.get("geometry", {}), data.get("materials", {})

@@ -89,8 +89,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"signal {signum}: stopping after the current load step (again to abort)", file=sys.stderr,
                   flush=True)
 
-    signal.signal(signal.SIGTERM, stop)
-    signal.signal(signal.SIGINT, stop)
+    saved = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        return _command(args, rank0)
+    finally:  # main() may run inside another program (the tests call it in-process)
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+        INTERRUPT["signal"] = 0
+
+
+def _command(args: argparse.Namespace, rank0: bool) -> int:
+    from .solver import INTERRUPT
+
     try:
         if args.cmd in ("run", "rerun"):
             from .run import rerun_scene, run_scene

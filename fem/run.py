@@ -22,6 +22,7 @@ from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation, radial_pressure, reference_radius
 from .scene import load_scene
 from .solver import MinDetF, NewtonSolver, VolumeControlledNewton, ramp
+from .strain_range import I1barRange
 
 
 @dataclass
@@ -65,10 +66,8 @@ def run_scene(
         solver_spec = dataclasses.replace(scene.solver, petsc={**scene.solver.petsc, **petsc})
         scene = dataclasses.replace(scene, solver=solver_spec)
     # Every input check happens before anything is written.
+    # A law's Drucker-unstable ranges are reported after the run, and only if its strains reached them.
     materials = {name: resolve_material(name, spec) for name, spec in scene.materials.items()}
-    for name, mat in materials.items():
-        if not mat.stability.stable:
-            _say(comm, False, f"warning: scene.materials.{name} is not Drucker-stable: {mat.stability.summary()}")
     final_out = Path(out) if out else Path("results") / f"{scene.name}-{fid_name}"
     why = comm.bcast(check_out(final_out) if comm.rank == 0 else None, root=0)
     if why:  # before meshing: a refused --out costs nothing
@@ -81,6 +80,7 @@ def run_scene(
     t_mesh = time.perf_counter()
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
     qois = build_qois(mech)
+    strain_range = I1barRange(mech, fid.quadrature_degree)
     ref = scene.reference
     if ref is not None and ref.kind not in ("radial_tube", "radial_sphere"):
         raise SceneError(f"scene.reference.kind: '{ref.kind}' must be radial_tube or radial_sphere")
@@ -106,8 +106,9 @@ def run_scene(
 
         def on_converged(t: float) -> dict[str, float]:
             p_history.append(mech.pressure_MPa())
+            strain_range.update()
             if fields:
-                folder.write_fields(t)
+                folder.write_fields(scene.time_value(t))
             return {k: f() for k, f in qois.items()}
 
         def should_stop(values: dict[str, float]) -> str | None:
@@ -117,8 +118,10 @@ def run_scene(
         result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
                       on_converged, should_stop, None if quiet else (lambda m: _say(comm, False, m)),
                       min_jacobian=min_j, easy_iterations=scene.solver.easy_iterations, breakpoints=breaks,
-                      slack=mech.slack)
+                      slack=mech.slack, describe=scene.describe)
         t_solve = time.perf_counter()
+        for line in strain_range.warnings():
+            _say(comm, False, line)
 
         rows = []
         for k, s in enumerate(result.steps):
@@ -160,7 +163,7 @@ def run_scene(
         t_ref = time.perf_counter()
 
         status = ("stopped" if result.stopped_early else "completed") if result.completed else "incomplete"
-        png = folder.render(f"{scene.name} [{fid_name}] t={result.t_reached:.3g}") if render and rows else ""
+        png = folder.render(f"{scene.name} [{fid_name}] {scene.describe(result.t_reached)}") if render and rows else ""
         wall = {"mesh_s": t_mesh - t_start, "setup_s": t_setup - t_mesh, "solve_s": t_solve - t_setup,
                 "reference_s": t_ref - t_solve, "total_s": time.perf_counter() - t_start,
                 "assemble_s": sum(s.assemble_s for s in result.steps),
@@ -177,7 +180,7 @@ def run_scene(
             "status": status, "message": result.message, "t_reached": result.t_reached,
             "fidelity": {"name": fid_name, **dataclasses.asdict(fid)},
             "geometry": {"builder": scene.geometry_builder, **scene.geometry},
-            "materials": {n: _material_record(m) for n, m in materials.items()},
+            "materials": {n: {**_material_record(m), **strain_range.record(n)} for n, m in materials.items()},
             "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver)},
             "mesh": {"cells": ncells, "mesh_size_mm": fid.mesh_size_mm, "geometry_order": fid.geometry_order,
                      "dofs": mech.dofs, "element": f"P{fid.degree}"},
@@ -186,6 +189,7 @@ def run_scene(
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),
             "error_rel_max": error_rel,
             "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
+            "fields_time_axis": scene.time_axis(),
         })
         if status == "incomplete":
             folder.write_text("INCOMPLETE", result.message + "\n")
@@ -193,7 +197,8 @@ def run_scene(
     except BaseException:
         folder.discard()
         raise
-    _say(comm, quiet, f"{status}: {result.message}; {len(rows)} steps, {result.total_newton_iterations} Newton "
+    said = status if result.message == status else f"{status}: {result.message}"
+    _say(comm, quiet, f"{said}; {len(rows)} steps, {result.total_newton_iterations} Newton "
                       f"iterations, {wall['total_s']:.1f} s -> {final}")
     return RunSummary(status, result.message, final, mech.dofs, comm.size, wall, result.total_newton_iterations,
                       rows, error_rel)
@@ -228,7 +233,7 @@ def _material_record(m) -> dict[str, Any]:
     rec: dict[str, Any] = {"law": type(m.iso).__name__, "params": dataclasses.asdict(m.iso),
                            "mu0_MPa": m.iso.mu0, "kappa_MPa": m.vol.kappa_MPa,
                            "fibers": [{"E_MPa": f.E_MPa, **dataclasses.asdict(s)} for f, s in m.fibers],
-                           "density_kg_m3": m.density_kg_m3, "drucker": m.stability.summary()}
+                           "density_kg_m3": m.density_kg_m3, "drucker_unstable_in": m.stability.summary()}
     if hasattr(m.iso, "coeffs"):
         rec["energy_series"] = {"coeffs_MPa": list(m.iso.coeffs), "exponents": list(m.iso.exponents),
                                 "fit_error_rel": m.iso.fit_error}

@@ -13,6 +13,7 @@ last converged load.  Unconverged states are never handed to the callbacks.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -66,6 +67,37 @@ def base_petsc_options(spec: SolverSpec) -> dict[str, Any]:
                      "pc_gamg_type": "agg", "mg_levels_ksp_type": "chebyshev", "mg_levels_pc_type": "jacobi"})
     opts.update(spec.petsc)
     return opts
+
+
+def unused_petsc_options(prefix: str, keys: list[str]) -> list[str]:
+    """The keys (without prefix) whose ``prefix + key`` PETSc has not read from the options
+    database.  petsc4py 3.18 does not expose PetscOptionsUsed, so it is called from libpetsc
+    (the library petsc4py itself loaded); [] if that library cannot be queried."""
+    used = _options_used()
+    if used is None or not keys:
+        return []
+    import ctypes
+
+    out = []
+    for k in keys:
+        flag = ctypes.c_int(0)
+        if used(None, (prefix + k).encode(), ctypes.byref(flag)) == 0 and not flag.value:
+            out.append(k)
+    return out
+
+
+@functools.cache
+def _options_used() -> Callable | None:
+    import ctypes
+
+    major, minor, _ = PETSc.Sys.getVersion()
+    try:
+        lib = ctypes.CDLL(f"libpetsc_real.so.{major}.{minor}")
+    except OSError:
+        return None
+    f = lib.PetscOptionsUsed
+    f.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.POINTER(ctypes.c_int)]
+    return f
 
 
 def rigid_body_modes(V: fem.FunctionSpace) -> PETSc.NullSpace:
@@ -149,6 +181,21 @@ class NewtonSolver:
             bad = {k: v for k, v in options.items() if k.endswith("_type")}
             raise SceneError(f"scene.solver.petsc / --petsc: PETSc refused the solver options (error {exc.ierr}; "
                              f"types given: {bad})") from None
+        ksp = snes.getKSP()
+        if ksp.getType() == "preonly" and ksp.getPC().getType() not in ("lu", "cholesky"):
+            # one application of an iterative preconditioner is not a linear solve: Newton
+            # would fail at the first step with a useless update
+            raise SceneError(f"scene.solver.petsc / --petsc pc_type={ksp.getPC().getType()}: with ksp_type=preonly "
+                             "the preconditioner is the whole linear solve and must factorize (lu, cholesky); "
+                             "give a Krylov method too, e.g. ksp_type=gmres")
+        # Options of the scene or --petsc that no SNES/KSP/PC read at setup are unknown keys
+        # (typos); MUMPS (mat_), multigrid levels (mg_) and viewers (_view) read theirs later.
+        later = [k for k in self.spec.petsc if k.startswith(("mat_", "mg_")) or k.endswith("_view")]
+        unread = unused_petsc_options(prefix, [k for k in self.spec.petsc if k not in later])
+        if unread:
+            raise SceneError(f"scene.solver.petsc / --petsc {unread[0]}: not an option this solver reads "
+                             f"(SNES {snes.getType()}, KSP {ksp.getType()}, PC {ksp.getPC().getType()})")
+        self._later_options = [] if getattr(self, "_later_checked", False) else later
         self._pending_options = [prefix + k for k in options]
         self.snes = snes
         self.prefix = prefix
@@ -158,6 +205,12 @@ class NewtonSolver:
         setFromOptions and by MUMPS at its first factorization, so after the first solve of a
         fresh SNES they can go."""
         opts = PETSc.Options()
+        if self._pending_options and self._later_options:
+            for k in unused_petsc_options(self.prefix, self._later_options):
+                if self.comm.rank == 0:
+                    print(f"warning: scene.solver.petsc / --petsc {k}: PETSc did not read it in the first solve "
+                          "(an unknown key?)", flush=True)
+            self._later_options, self._later_checked = [], True
         for key in self._pending_options:
             opts.delValue(key)
         self._pending_options = []
@@ -442,6 +495,7 @@ def ramp(
     easy_iterations: int = 5,
     breakpoints: tuple[float, ...] = (),
     slack: object | None = None,
+    describe: Callable[[float], str] = lambda t: f"t={t:.6g}",
 ) -> RampResult:
     """Advance the load parameter from t_start to t_end (see module docstring).
 
@@ -452,7 +506,8 @@ def ramp(
     ``SLACK_CONTINUATION`` = 1, 0.1, 0.01, 0, each stage from the previous one: at slack = 1 there
     is no active set to switch from the reference state, where every thread sits on its kink,
     and each stage shrinks the jump of the tangent the next one crosses.  Only the last,
-    tension-only solution is recorded.
+    tension-only solution is recorded.  ``describe(t)`` says what t is in the scene's units
+    (a pressure, a time) for progress lines and messages.
     """
     u = solver.u
     u_n = u.vector.copy()
@@ -467,12 +522,14 @@ def ramp(
     while t < t_end - 1e-12 * span:
         signum = comm.allreduce(INTERRUPT["signal"], op=MPI.MAX)
         if signum:
-            msg = f"interrupted by signal {signum} after {len(steps)} converged steps; last converged t={t:.6g}"
+            msg = f"interrupted by signal {signum} after {len(steps)} converged steps; last converged {describe(t)}"
             return RampResult(steps, False, False, msg, t, fails, total_its)
         t_new = min(t + dt * span, t_end)
         for b in stops:
             if t < b < t_new - 1e-12 * span:
                 t_new = b
+        if t_end - t_new < 1e-9 * span:
+            t_new = t_end
         t0 = time.perf_counter()
         set_load(t_new)
         if t_prev is not None:
@@ -508,12 +565,15 @@ def ramp(
             steps.append(rec)
             if progress:
                 shown = ", ".join(f"{k}={v:.6g}" for k, v in values.items())
-                progress(f"step {rec.step:3d}  t={t_new:.4g}  dt={rec.dt:.3g}  newton={res.iterations:2d}  "
+                progress(f"step {rec.step:3d}  {describe(t_new)}  dt={rec.dt:.3g}  newton={res.iterations:2d}  "
                          f"|R|={res.residual_norm:.2e}  {rec.wall_s:.2f}s  {shown}")
             u_n.copy(u_nm1)
             u.vector.copy(u_n)
             # The load path has a kink at a breakpoint: do not extrapolate across it.
             t_prev, t = (None if any(abs(t_new - b) <= 1e-12 * span for b in stops) else t), t_new
+            # Landing within rounding short of a breakpoint counts as landing on it: the next
+            # step would otherwise be of zero length (measured: dt = 5.55e-17, a wasted solve).
+            t = next((b for b in stops if 0 < b - t <= 1e-9 * span), t)
             if res.iterations <= easy_iterations:
                 dt = min(dt * 1.5, dt_max)
             reason = should_stop(values)
@@ -523,14 +583,14 @@ def ramp(
         fails += 1
         why = res.reason if not res.converged else f"det F = {jmin:.3g} <= 0 at a quadrature point"
         if progress:
-            progress(f"  step to t={t_new:.4g} failed ({why}, {res.iterations} its); halving dt")
+            progress(f"  step to {describe(t_new)} failed ({why}, {res.iterations} its); halving dt")
         u_n.copy(u.vector)
         u.x.scatter_forward()
         set_load(t)
         solver.reset()
         dt *= 0.5
         if dt < dt_min:
-            msg = (f"no convergence: the step from t={t:.6g} to t={t_new:.6g} failed ({why}) with dt below "
-                   f"dt_min={dt_min:g}; last converged t={t:.6g}")
+            msg = (f"no convergence: the step from {describe(t)} to {describe(t_new)} failed ({why}) with dt "
+                   f"below dt_min={dt_min:g}; last converged {describe(t)}")
             return RampResult(steps, False, False, msg, t, fails, total_its)
     return RampResult(steps, True, False, "completed", t, fails, total_its)

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, nnls
 
 from .errors import MaterialError
 
@@ -40,15 +40,18 @@ def fit_power_law(
 ) -> dict[str, float]:
     """Least-squares fit of sigma = a eps^b + c eps^d in relative error.
 
-    With b and d given the problem is linear in (a, c); otherwise b in (0, 1) and d in
-    (1, 10) are fitted too (bounded trust-region least squares).
+    With b and d given the problem is linear in (a, c), solved with a, c >= 0 (non-negative
+    least squares); otherwise b in (0, 1) and d in (1, 10) are fitted too (bounded
+    trust-region least squares).  Either way the constants satisfy the law's own ranges
+    (``power_law`` refuses c_kPa < 0: a negative stiffening term softens without bound), so
+    what is printed is what a scene accepts.
     """
     strain = np.asarray(strain, dtype=float)
     stress_kPa = np.asarray(stress_kPa, dtype=float)
 
     def linear(bb: float, dd: float) -> tuple[float, float]:
         G = np.stack([strain ** bb, strain ** dd], axis=1) / stress_kPa[:, None]
-        (a, c), *_ = np.linalg.lstsq(G, np.ones_like(stress_kPa), rcond=None)
+        (a, c), _ = nnls(G, np.ones_like(stress_kPa))
         return float(a), float(c)
 
     if b is not None and d is not None:
@@ -88,6 +91,19 @@ def datasheet_points(modulus100_psi: float, tensile_psi: float, elongation_pct: 
     return strain, stress
 
 
+def check_fit(law: str, params: dict) -> None:
+    """Build the law from the fitted constants exactly as a scene would (6 significant digits,
+    as printed): a fit the law refuses fails here, with the law's reason."""
+    from .presets import make_law
+
+    rounded = {k: ([float(f"{c:.6g}") for c in v] if isinstance(v, list) else float(f"{v:.6g}"))
+               for k, v in params.items()}
+    try:
+        make_law(law, rounded)
+    except MaterialError as exc:
+        raise MaterialError(f"the fitted {law} constants {rounded} are refused by the law: {exc}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m materials.fit", description=__doc__.splitlines()[0])
     ap.add_argument("law", choices=["power_law", "yeoh"])
@@ -101,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.law == "power_law":
             p = fit_power_law(strain, stress, args.b, args.d)
             model = p["a_kPa"] * strain ** p["b"] + p["c_kPa"] * strain ** p["d"]
+            check_fit("power_law", p)
             print('law = "power_law"')
             for key in ("a_kPa", "b", "c_kPa", "d"):
                 print(f"{key} = {p[key]:.6g}")
@@ -110,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             x = lam ** 2 + 2.0 / lam - 3.0
             dW = sum(i * c * x ** (i - 1) for i, c in enumerate(y["C_MPa"], start=1))
             model = 1e3 * 2.0 * (lam - lam ** -2) * dW
+            check_fit("yeoh", y)
             print('law = "yeoh"\nC_MPa = [' + ", ".join(f"{c:.6g}" for c in y["C_MPa"]) + "]")
         print(f"# max relative error over the data: {100 * np.max(np.abs(model / stress - 1)):.2f} %")
     except MaterialError as exc:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from functools import cache
 from pathlib import Path
@@ -35,11 +36,18 @@ def make_law(law: str, params: dict[str, Any]) -> IsoLaw:
     except KeyError:
         raise MaterialError(f"unknown material law '{law}' (known: {', '.join(sorted(_LAWS))})") from None
     kwargs = {k: v for k, v in params.items() if k not in _META}
+    accepted = [f.name for f in dataclasses.fields(cls) if f.init]
+    for key in kwargs:
+        if key not in accepted:
+            raise MaterialError(f"unknown key for law '{law}' (expected {', '.join(accepted)})", key=key)
+    for f in dataclasses.fields(cls):
+        if f.init and f.name not in kwargs and f.default is dataclasses.MISSING:
+            raise MaterialError(f"missing (law '{law}' needs {', '.join(accepted)})", key=f.name)
     if law == "yeoh" and "C_MPa" in kwargs:
         c = kwargs["C_MPa"]
         if not isinstance(c, (list, tuple)) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                                        for v in c):
-            raise MaterialError(f"yeoh.C_MPa = {c!r} must be a list of numbers [C1, C2, ...] (MPa)")
+            raise MaterialError(f"{c!r} must be a list of numbers [C1, C2, ...] (MPa)", key="C_MPa")
         kwargs["C_MPa"] = tuple(float(v) for v in c)
     try:
         return cls(**kwargs)

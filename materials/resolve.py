@@ -44,7 +44,7 @@ def resolve_material(region: str, spec: MaterialSpec) -> ResolvedMaterial:
         vol = Volumetric(kappa_MPa=kappa)
         fibers = tuple((Fiber(E_MPa=f.E_MPa, tension_only=f.tension_only), f) for f in spec.fibers)
     except MaterialError as exc:
-        raise SceneError(f"{where}: {exc}") from None
+        raise SceneError(f"{where}.{exc.key}: {exc}" if exc.key else f"{where}: {exc}") from None
     report = drucker_check(iso)
     if not report.stable and spec.on_unstable == "refuse":
         raise SceneError(f"{where}: law is not Drucker-stable (unstable in {report.summary()}); "

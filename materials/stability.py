@@ -10,6 +10,7 @@ Drucker's postulate in each test requires dT/dlam > 0.  We scan lam in [0.1, 10]
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,16 @@ class StabilityReport:
     @property
     def stable(self) -> bool:
         return not any(self.unstable.values()) and not self.negative_dW_dI1
+
+    @property
+    def onset_I1bar_minus_3(self) -> float:
+        """The smallest I1 - 3 of any unstable state (inf for a stable law).  A deformation
+        path from the reference state passes every I1 - 3 below its largest, so a run whose
+        largest I1bar - 3 stays below this never met an unstable state of the three tests."""
+        ends = [float(I1(lam) - 3.0) for test, iv in self.unstable.items() for a, b in iv
+                for lam, I1 in ((a if a >= 1.0 else b, TESTS[test][0]),)]
+        ends += [a for a, _ in self.negative_dW_dI1]
+        return min(ends, default=math.inf)
 
     def summary(self) -> str:
         parts = [

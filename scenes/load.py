@@ -107,8 +107,11 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
     if not isinstance(head, dict):
         fail("scene.scene", "missing [scene] table with name, description, fidelity")
     for key in head:
-        if key not in ("name", "description", "fidelity"):
-            fail(f"scene.scene.{key}", "unknown key (expected name, description, fidelity)")
+        if key not in ("name", "description", "fidelity", "time_unit"):
+            fail(f"scene.scene.{key}", "unknown key (expected name, description, fidelity, time_unit)")
+    time_unit = coerce("scene.scene.time_unit", str, head.get("time_unit", "-"))
+    if time_unit not in ("-", "s"):
+        fail("scene.scene.time_unit", f"'{time_unit}' must be '-' (a load parameter) or 's' (seconds)")
     name = coerce("scene.scene.name", str, head.get("name", ""))
     if not name or not all(c.isalnum() or c in "-_" for c in name):
         fail("scene.scene.name", f"'{name}' must be a non-empty identifier of letters, digits, - and _")
@@ -233,4 +236,5 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         contact=contact,
         source=source,
         path=path,
+        time_unit=time_unit,
     )

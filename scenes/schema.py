@@ -240,10 +240,51 @@ class Scene:
     source: str = ""  # the TOML text, for the sidecar
     path: str = ""
     data: dict[str, Any] = field(default_factory=dict)  # the resolved tables: `fem rerun` rebuilds from them
+    # What the first column of the load paths is: "-" a load parameter, "s" time in seconds
+    # (a quasi-static cycle); progress lines and messages say it with the loads' own units.
+    time_unit: str = "-"
 
     @property
     def t_end(self) -> float:
         return max(p.points[-1][0] for p in self.pressures) if self.pressures else 1.0
+
+    def describe(self, t: float) -> str:
+        """The state of the loads at t in the scene's units, e.g. "p=22.5 kPa (t=0.5)" or
+        "t=12 s: p=62.61 mmHg" (a volume-controlled cavity: its prescribed added volume)."""
+        loads = []
+        for i, p in enumerate(self.pressures):
+            tag = "" if len(self.pressures) == 1 else str(i)
+            if p.control == "pressure":
+                loads.append(f"p{tag}={p.value_MPa(t) / PRESSURE_UNITS_TO_MPA[p.unit]:.4g} {p.unit}")
+            else:
+                loads.append(f"added volume{tag}={p.added_volume_mm3(t) / 1e3:.4g} mL")
+        if not self.pressures:
+            loads.append(f"gravity x {t / self.t_end:.4g}")
+        if self.time_unit == "s":
+            return f"t={t:.4g} s: " + ", ".join(loads)
+        return ", ".join(loads) + f" (t={t:.4g})"
+
+    def time_axis(self) -> str:
+        """The quantity a field file's time axis carries: the time of a cycle, else the first
+        load's prescribed value (pressure or added volume) when its path strictly increases
+        (a ramp), else t."""
+        if self.time_unit == "s" or not self.pressures:
+            return "t_s" if self.time_unit == "s" else "t"
+        p = self.pressures[0]
+        values = [v for _, v in p.points]
+        if all(b > a for a, b in zip(values, values[1:])):
+            return f"p_{p.unit}" if p.control == "pressure" else "added_volume_mL"
+        return "t"
+
+    def time_value(self, t: float) -> float:
+        """The value of ``time_axis()`` at t."""
+        axis = self.time_axis()
+        if axis.startswith("p_"):
+            p = self.pressures[0]
+            return p.value_MPa(t) / PRESSURE_UNITS_TO_MPA[p.unit]
+        if axis == "added_volume_mL":
+            return self.pressures[0].added_volume_mm3(t) / 1e3
+        return t
 
     def fidelity(self, name: str | None) -> Fidelity:
         key = name or self.default_fidelity

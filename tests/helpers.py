@@ -6,7 +6,8 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from fem.scene import Scene, load_scene_data, scene_from_dict
+from fem.scene import scene_from_dict
+from scenes import Scene, load_scene_data
 
 ROOT = Path(__file__).resolve().parents[1]
 

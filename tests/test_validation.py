@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from analytic.compare import EXPERIMENT_P180_KPA
-from fem.scene import load_scene_data
+from scenes import load_scene_data
 from studies import validation
 
 # synthetic FEM: p180 = P0 * s^0.9 (source-dependent P0), the angle linear in pressure
