@@ -1,7 +1,6 @@
 """Drucker stability: the A10 Yeoh set is unstable at small strains, the others are not."""
 
 import numpy as np
-import pytest
 
 from materials.presets import law_from_preset
 from materials.stability import drucker_check
