@@ -29,6 +29,7 @@ class I1barRange:
                       if not m.stability.stable}
         self.reached = {name: 0.0 for name in self.onset}
         self.comm = mech.mesh.comm
+        self.cells: dict[str, np.ndarray] = {}
         if not self.onset:
             return
         pts, _ = basix.make_quadrature(basix.CellType.tetrahedron, degree)
@@ -36,7 +37,6 @@ class I1barRange:
         I1bar = ufl.det(F) ** (-2.0 / 3.0) * ufl.tr(F.T * F)
         self.expr = fem.Expression(I1bar - 3.0, pts)
         n_owned = mech.mesh.topology.index_map(3).size_local
-        self.cells = {}
         for name in self.onset:
             cells = mech.cell_tags.find(mech.cell_names[name])
             self.cells[name] = cells[cells < n_owned].astype(np.int32)

@@ -1,128 +1,274 @@
-"""Bad input: one line on stderr naming the field, exit code 2, no result folder."""
+"""The bad-input suite: one table per family of input, each row a scene variant or a command line.
 
+Every row runs ``fem run`` in-process (``fem.cli.main``, what ``python -m fem`` calls) onto an
+``--out`` that already holds a complete earlier result, and asserts exit code 2, exactly one
+``error:`` line naming the field, and that nothing in ``--out`` or beside it changed (the
+earlier result, the scene file, no lock or partial folder).  Three checks go through a real
+subprocess, as a user's shell would (``test_*_as_a_user``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from conftest import cli
+from conftest import ROOT, cli
 from helpers import scene_data
 
-GOOD = "tube_neohooke"
+TUBE = ROOT / "cases" / "tube_neohooke.toml"
+ACTUATOR = ROOT / "cases" / "bending" / "8-10-16_dragon_skin_10_free.toml"
+MAT = 'law = "neo_hookean"\nmu_MPa = 0.1'
 
 
-def write_variant(tmp_path: Path, text: str) -> Path:
-    p = tmp_path / "scene.toml"
-    p.write_text(text)
-    return p
+def tube(edit: Callable[[str], str]) -> Callable[[], str]:
+    return lambda: edit(TUBE.read_text())
 
 
-def base_text() -> str:
-    return (Path(__file__).resolve().parents[1] / "cases" / f"{GOOD}.toml").read_text()
+def child(base: Path, text: str, head: str = "") -> Callable[[], str]:
+    """A scene extending a shipped one (absolute path) with ``head`` in its [scene] and ``text`` after."""
+    return lambda: f'[scene]\nextends = "{base}"\nname = "variant"\n{head}\n{text}'
 
 
-CASES = {
-    "malformed": (lambda t: t.replace("[geometry]", "[geometry"), "malformed TOML"),
-    "unknown_key": (lambda t: t.replace("sector_deg = 90.0", "sector_deg = 90.0\nwall_colour = 3.0"),
-                    "scene.geometry.wall_colour"),
-    "non_nesting": (lambda t: t.replace("outer_radius_mm = 20.0", "outer_radius_mm = 8.0"),
-                    "outer_radius_mm = 8.0 must exceed inner_radius_mm"),
-    "negative_dimension": (lambda t: t.replace("height_mm = 2.0", "height_mm = -2.0"), "height_mm = -2.0"),
-    "negative_modulus": (lambda t: t.replace("mu_MPa = 0.1", "mu_MPa = -0.1"), "mu_MPa = -0.1"),
-    "unknown_material": (lambda t: t.replace('law = "neo_hookean"\nmu_MPa = 0.1', 'preset = "unobtainium"'),
-                         "unknown material preset 'unobtainium'"),
-    "unknown_law": (lambda t: t.replace('law = "neo_hookean"', 'law = "mooney"'), "unknown material law 'mooney'"),
-    "bad_mesh_size": (lambda t: t.replace("mesh_size_mm = 1.6", "mesh_size_mm = -1.0"),
-                      "scene.fidelity.fast.mesh_size_mm"),
-    "negative_weight_quadrature": (lambda t: t.replace("quadrature_degree = 4", "quadrature_degree = 3", 1),
-                                   "negative weight"),
-    "bad_unit": (lambda t: t.replace('unit = "kPa"', 'unit = "bar"'), "scene.pressure[0].unit"),
-    "unknown_surface": (lambda t: t.replace('surfaces = ["inner"]', 'surfaces = ["lumen"]'), "no surface 'lumen'"),
-    "wrong_type": (lambda t: t.replace("inner_radius_mm = 10.0", 'inner_radius_mm = "ten"'),
+# family -> row -> (scene text, extra command-line arguments, what the one line must contain)
+FILES = {
+    "malformed": (tube(lambda t: t.replace("[geometry]", "[geometry")), [], "malformed TOML"),
+    "unknown_section": (tube(lambda t: t + "\n[plot]\ncolour = 1\n"), [], "scene.plot: unknown section"),
+    "unknown_scene_key": (tube(lambda t: t.replace('fidelity = "fast"', 'fidelity = "fast"\nauthor = "me"', 1)), [],
+                          "scene.scene.author: unknown key"),
+    "bad_time_unit": (tube(lambda t: t.replace('fidelity = "fast"', 'fidelity = "fast"\ntime_unit = "h"', 1)), [],
+                      "scene.scene.time_unit"),
+    "no_load": (tube(lambda t: t.replace("[[pressure]]", "[[nothing]]")), [], "scene.nothing"),
+    "unknown_fidelity": (tube(lambda t: t), ["--fidelity", "ultra"], "--fidelity ultra"),
+    "bad_append": (child(TUBE, "", head='append = ["materials"]'), [], "scene.scene.append"),
+}
+GEOMETRY = {
+    "unknown_key": (tube(lambda t: t.replace("sector_deg = 90.0", "sector_deg = 90.0\nwall_colour = 3.0")), [],
+                    "scene.geometry.wall_colour: unknown key for builder 'tube'"),
+    "wrong_type": (tube(lambda t: t.replace("inner_radius_mm = 10.0", 'inner_radius_mm = "ten"')), [],
                    "scene.geometry.inner_radius_mm"),
-    "bad_control": (lambda t: t.replace('unit = "kPa"', 'unit = "kPa"\ncontrol = "flow"'),
-                    "scene.pressure[0].control"),
-    "volume_with_pressure_path": (lambda t: t.replace('unit = "kPa"', 'unit = "kPa"\ncontrol = "volume"'),
-                                  "scene.pressure[0].path: does not belong to control = 'volume'"),
-    "volume_from_nonzero": (lambda t: t.replace('path = [[0.0, 0.0], [1.0, 45.0]]',
-                                                'control = "volume"\nadded_volume_mL = [[0.0, 1.0], [1.0, 2.0]]'),
-                            "must start from 0 added volume"),
-    "contact_bad_penalty": (lambda t: t + '\n[contact]\nsurface = "outer"\ngap_mm = 1.0\npenalty_MPa_per_mm = -5.0\n',
-                            "scene.contact.penalty_MPa_per_mm"),
-    "contact_unknown_surface": (lambda t: t + '\n[contact]\nsurface = "skin"\ngap_mm = 1.0\n'
-                                'penalty_MPa_per_mm = 5.0\n', "scene.contact.surface: no surface 'skin'"),
-    # found by the hostile-tester trial (issue: never lose a user's data, fail cleanly)
-    "empty_surfaces": (lambda t: t.replace('surfaces = ["inner"]', "surfaces = []"), "scene.pressure[0].surfaces"),
-    "nan_in_path": (lambda t: t.replace("[1.0, 45.0]", "[1.0, nan]"), "scene.pressure[0].path"),
-    "inf_in_path": (lambda t: t.replace("[1.0, 45.0]", "[1.0, inf]"), "scene.pressure[0].path"),
-    "empty_fix": (lambda t: t.replace('fix = ["x"]', "fix = []", 1), "scene.bc[0].fix"),
-    "max_it_zero": (lambda t: t + "\n[solver]\nmax_it = 0\n", "scene.solver.max_it"),
-    "yeoh_strings": (lambda t: t.replace('law = "neo_hookean"\nmu_MPa = 0.1', 'law = "yeoh"\nC_MPa = ["a", 0.1]'),
-                     "yeoh.C_MPa"),
-    "yeoh_scalar": (lambda t: t.replace('law = "neo_hookean"\nmu_MPa = 0.1', 'law = "yeoh"\nC_MPa = 0.1'),
-                    "yeoh.C_MPa"),
-    "infinite_radius": (lambda t: t.replace("outer_radius_mm = 20.0", "outer_radius_mm = inf"),
+    "non_nesting": (tube(lambda t: t.replace("outer_radius_mm = 20.0", "outer_radius_mm = 8.0")), [],
+                    "outer_radius_mm = 8.0 must exceed inner_radius_mm"),
+    "negative_dimension": (tube(lambda t: t.replace("height_mm = 2.0", "height_mm = -2.0")), [], "height_mm = -2.0"),
+    "infinite_radius": (tube(lambda t: t.replace("outer_radius_mm = 20.0", "outer_radius_mm = inf")), [],
                         "scene.geometry.outer_radius_mm"),
-    "repeated_qoi": (lambda t: t + '\n[[qoi]]\nname = "inner_radius_mm"\nkind = "mean_radius"\n'
-                     'surface = "outer"\n', "declared twice"),
-    "nan_stop": (lambda t: t + '\n[[stop]]\nqoi = "inner_radius_mm"\nabove = nan\n', "scene.stop[0].above"),
-    "no_load": (lambda t: t.replace("[[pressure]]", "[[nothing]]"), "scene.nothing"),
+    "unknown_builder": (tube(lambda t: t.replace('builder = "tube"', 'builder = "torus"')), [],
+                        "unknown builder 'torus'"),
+    "mesh_size_in_geometry": (tube(lambda t: t.replace("height_mm = 2.0", "height_mm = 2.0\nmesh_size_mm = 1.0")), [],
+                              "scene.geometry.mesh_size_mm: the mesh size belongs to [fidelity.<name>]"),
+    "negative_mesh_size": (tube(lambda t: t.replace("mesh_size_mm = 1.6", "mesh_size_mm = -1.0")), [],
+                           "scene.fidelity.fast.mesh_size_mm"),
+    "tiny_mesh_size": (tube(lambda t: t.replace("mesh_size_mm = 1.6", "mesh_size_mm = 0.03")), [],
+                       "scene.fidelity.fast.mesh_size_mm = 0.03: about"),
+    "fiber_layer_too_thick": (child(ACTUATOR, "[geometry]\nfiber_layer_mm = 1.0\n"), [],
+                              "geometry.fiber_layer_mm = 1.0 does not fit"),
+    "actuator_cap_zero": (child(ACTUATOR, "[geometry]\ncap_mm = 0.0\n"), [], "geometry.cap_mm = 0.0 must be positive"),
+}
+MATERIALS = {
+    "negative_modulus": (tube(lambda t: t.replace("mu_MPa = 0.1", "mu_MPa = -0.1")), [], "mu_MPa = -0.1"),
+    "unknown_preset": (tube(lambda t: t.replace(MAT, 'preset = "unobtainium"')), [],
+                       "unknown material preset 'unobtainium'"),
+    "unknown_law": (tube(lambda t: t.replace('law = "neo_hookean"', 'law = "mooney"')), [],
+                    "unknown material law 'mooney'"),
+    "unknown_law_key": (tube(lambda t: t.replace(MAT, MAT + "\nC10_MPa = 0.05")), [],
+                        "scene.materials.wall.C10_MPa: unknown key for law 'neo_hookean' (expected mu_MPa)"),
+    "missing_law_key": (tube(lambda t: t.replace(MAT, 'law = "power_law"\na_kPa = 10.0\nb = 0.5\nc_kPa = 1.0')), [],
+                        "scene.materials.wall.d: missing"),
+    "yeoh_strings": (tube(lambda t: t.replace(MAT, 'law = "yeoh"\nC_MPa = ["a", 0.1]')), [],
+                     "scene.materials.wall.C_MPa: ['a', 0.1] must be a list of numbers"),
+    "yeoh_scalar": (tube(lambda t: t.replace(MAT, 'law = "yeoh"\nC_MPa = 0.1')), [],
+                    "scene.materials.wall.C_MPa: 0.1 must be a list of numbers"),
+    "preset_and_law": (tube(lambda t: t.replace(MAT, MAT + '\npreset = "yeoh_a15"')), [],
+                       "give exactly one of 'law'"),
+    "no_volumetric": (tube(lambda t: t.replace("kappa_over_mu = 100.0", "")), [], "kappa_over_mu"),
+    "stress_scale_range": (tube(lambda t: t.replace(MAT, MAT + "\nstress_scale = 20.0")), [],
+                           "scene.materials.wall.stress_scale"),
+    "refuse_unstable": (tube(lambda t: t.replace(MAT, 'preset = "yeoh_a10"\non_unstable = "refuse"')), [],
+                        "not Drucker-stable (unstable in"),
+    "unknown_region": (tube(lambda t: t.replace("[materials.wall]", "[materials.lumen]")), [],
+                       "scene.materials.lumen: no such volume (geometry has wall)"),
+    "fiber_direction": (tube(lambda t: t.replace(MAT, MAT + '\nfibers = [{E_MPa = 1.0, direction = "spiral"}]')), [],
+                        "scene.materials.wall.fibers[0].direction: unknown field 'spiral'"),
+}
+LOADS = {
+    "bad_unit": (tube(lambda t: t.replace('unit = "kPa"', 'unit = "bar"')), [], "scene.pressure[0].unit"),
+    "unknown_surface": (tube(lambda t: t.replace('surfaces = ["inner"]', 'surfaces = ["lumen"]')), [],
+                        "scene.pressure[0].surfaces: no surface 'lumen' (geometry 'tube' has inner"),
+    "empty_surfaces": (tube(lambda t: t.replace('surfaces = ["inner"]', "surfaces = []")), [],
+                       "scene.pressure[0].surfaces"),
+    "bad_control": (tube(lambda t: t.replace('unit = "kPa"', 'unit = "kPa"\ncontrol = "flow"')), [],
+                    "scene.pressure[0].control"),
+    "volume_with_pressure_path": (tube(lambda t: t.replace('unit = "kPa"', 'unit = "kPa"\ncontrol = "volume"')), [],
+                                  "scene.pressure[0].path: does not belong to control = 'volume'"),
+    "volume_from_nonzero": (tube(lambda t: t.replace("path = [[0.0, 0.0], [1.0, 45.0]]",
+                                                     'control = "volume"\nadded_volume_mL = [[0.0, 1.0], [1.0, 2.0]]')),
+                            [], "must start from 0 added volume"),
+    "nan_in_path": (tube(lambda t: t.replace("[1.0, 45.0]", "[1.0, nan]")), [], "scene.pressure[0].path"),
+    "inf_in_path": (tube(lambda t: t.replace("[1.0, 45.0]", "[1.0, inf]")), [], "scene.pressure[0].path"),
+    "decreasing_times": (tube(lambda t: t.replace("[[0.0, 0.0], [1.0, 45.0]]",
+                                                  "[[0.0, 0.0], [1.0, 45.0], [0.5, 9.0]]")),
+                         [], "must start at 0 and not decrease"),
+    "empty_fix": (tube(lambda t: t.replace('fix = ["x"]', "fix = []", 1)), [], "scene.bc[0].fix"),
+    "bc_unknown_surface": (tube(lambda t: t.replace('surfaces = ["sym_x"]', 'surfaces = ["sym_z"]')), [],
+                           "scene.bc[0].surfaces: no surface 'sym_z'"),
+    "bc_unknown_line": (tube(lambda t: t.replace('surfaces = ["sym_x"]', 'line = "axis"')), [],
+                        "scene.bc[0].line: no line 'axis' (geometry has none)"),
+    "contact_bad_penalty": (tube(lambda t: t + '\n[contact]\nsurface = "outer"\ngap_mm = 1.0\n'
+                                 'penalty_MPa_per_mm = -5.0\n'),
+                            [], "scene.contact.penalty_MPa_per_mm"),
+    "contact_unknown_surface": (tube(lambda t: t + '\n[contact]\nsurface = "skin"\ngap_mm = 1.0\n'
+                                     'penalty_MPa_per_mm = 5.0\n'), [], "scene.contact.surface: no surface 'skin'"),
+}
+QUANTITIES = {
+    "repeated_qoi": (tube(lambda t: t + '\n[[qoi]]\nname = "inner_radius_mm"\nkind = "mean_radius"\n'
+                          'surface = "outer"\n'), [], "declared twice"),
+    "unknown_kind": (tube(lambda t: t + '\n[[qoi]]\nname = "twist_deg"\nkind = "twist"\n'), [],
+                     "scene.qoi[2].kind: unknown 'twist'"),
+    "qoi_without_surface": (tube(lambda t: t + '\n[[qoi]]\nname = "r_mm"\nkind = "mean_radius"\n'), [],
+                            "scene.qoi[2].surface: missing (a mean_radius QoI needs its surface)"),
+    "qoi_unknown_line": (tube(lambda t: t + '\n[[qoi]]\nname = "sag_mm"\nkind = "line_deflection"\nline = "axis"\n'
+                              'axes = "y"\n'), [], "scene.qoi[2].line: no line 'axis'"),
+    "reaction_unknown_bc": (tube(lambda t: t + '\n[[qoi]]\nname = "f_N"\nkind = "reaction"\nbc = "clamp"\n'
+                                 'axes = "x"\n'),
+                            [], "scene.qoi[2].bc: no [[bc]] named 'clamp'"),
+    "nan_stop": (tube(lambda t: t + '\n[[stop]]\nqoi = "inner_radius_mm"\nabove = nan\n'), [], "scene.stop[0].above"),
+    "stop_unknown_qoi": (tube(lambda t: t + '\n[[stop]]\nqoi = "tip_angle_deg"\nabove = 90.0\n'), [],
+                         "scene.stop[0].qoi: 'tip_angle_deg' is not a declared [[qoi]]"),
+}
+SOLVER = {
+    "max_it_zero": (tube(lambda t: t + "\n[solver]\nmax_it = 0\n"), [], "scene.solver.max_it"),
+    "easy_above_max": (tube(lambda t: t + "\n[solver]\nmax_it = 4\neasy_iterations = 6\n"), [],
+                       "scene.solver.easy_iterations"),
+    "bad_linear": (tube(lambda t: t + '\n[solver]\nlinear = "cholmod"\n'), [], "scene.solver.linear"),
+    "negative_weight_quadrature": (tube(lambda t: t.replace("quadrature_degree = 4", "quadrature_degree = 3", 1)), [],
+                                   "scene.fidelity.fast.quadrature_degree: 3: this tetrahedron rule has a negative"),
+    "petsc_unknown_type": (tube(lambda t: t), ["--petsc", "ksp_type=nonsense"], "PETSc refused the solver options"),
+    "petsc_unknown_key": (tube(lambda t: t), ["--petsc", "snes_monitr="], "--petsc snes_monitr: not an option"),
+    "petsc_jacobi_preonly": (tube(lambda t: t), ["--petsc", "pc_type=jacobi"],
+                             "--petsc pc_type=jacobi: with ksp_type=preonly"),
+    "petsc_no_value": (tube(lambda t: t), ["--petsc", "ksp_type"], "--petsc 'ksp_type': expected KEY=VALUE"),
 }
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_bad_scene_fails_in_one_line(case, tmp_path):
-    edit, needle = CASES[case]
-    scene = write_variant(tmp_path, edit(base_text()))
+@pytest.fixture(scope="module")
+def earlier(tmp_path_factory) -> Path:
+    """A complete result of the tube, made once: every refused run targets a copy of it."""
+    from fem.run import run_scene
+
+    out = tmp_path_factory.mktemp("earlier") / "run"
+    assert run_scene(TUBE, out=out, quiet=True, fields=False, render=False).ok
+    return out
+
+
+def snapshot(root: Path) -> list[tuple[str, str]]:
+    return sorted((str(p.relative_to(root)), hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir")
+                  for p in root.rglob("*"))
+
+
+def refused(row: tuple, tmp_path: Path, earlier: Path, capsys) -> None:
+    from fem.cli import main
+
+    text, args, needle = row
+    scene = tmp_path / "scene.toml"
+    scene.write_bytes(text().encode())
     out = tmp_path / "results" / "run"
-    proc = cli("run", str(scene), "--out", str(out), timeout=300)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
-    assert needle in lines[0]
-    assert "Traceback" not in proc.stderr
-    assert not (tmp_path / "results").exists() or not any((tmp_path / "results").iterdir())
+    shutil.copytree(earlier, out)
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+    code = main(["run", str(scene), "--out", str(out), "--quiet", "--no-render", *args])
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert needle in lines[0], lines[0]
+    assert snapshot(tmp_path) == before  # the earlier result, the scene, nothing beside --out
 
 
-def test_extends_cycle_and_non_utf8_are_one_line(tmp_path):
-    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
-    a.write_text('[scene]\nextends = "b.toml"\nname = "a"\n')
-    b.write_text('[scene]\nextends = "a.toml"\nname = "b"\n')
-    self_ref = tmp_path / "self.toml"
-    self_ref.write_text('[scene]\nextends = "self.toml"\nname = "s"\n')
-    latin = tmp_path / "latin.toml"
-    latin.write_bytes(base_text().replace("# ", "# \u00e9 ", 1).encode("latin-1", errors="replace"))
-    for scene, needle in ((a, "forms a cycle"), (self_ref, "forms a cycle"), (latin, "not UTF-8")):
-        proc = cli("run", str(scene), "--out", str(tmp_path / "r"))
-        lines = proc.stderr.strip().splitlines()
-        assert proc.returncode == 2 and len(lines) == 1 and needle in lines[0], proc.stderr
+@pytest.mark.parametrize("row", FILES)
+def test_scene_files(row, tmp_path, earlier, capsys):
+    refused(FILES[row], tmp_path, earlier, capsys)
 
 
-def test_bad_petsc_type_is_one_line(tmp_path):
-    proc = cli("run", f"cases/{GOOD}.toml", "--out", str(tmp_path / "r"), "--no-render", "--petsc",
-               "ksp_type=nonsense")
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2 and len(lines) == 1 and "PETSc refused" in lines[0], proc.stderr
-    assert not (tmp_path / "r").exists() and not list(tmp_path.glob("r.*"))
+@pytest.mark.parametrize("row", GEOMETRY)
+def test_geometry(row, tmp_path, earlier, capsys):
+    refused(GEOMETRY[row], tmp_path, earlier, capsys)
 
 
-def test_missing_scene_file(tmp_path):
-    proc = cli("run", str(tmp_path / "nope.toml"))
-    assert proc.returncode == 2 and proc.stderr.startswith("error: ") and "cannot read" in proc.stderr
+@pytest.mark.parametrize("row", MATERIALS)
+def test_materials(row, tmp_path, earlier, capsys):
+    refused(MATERIALS[row], tmp_path, earlier, capsys)
 
 
-def test_refuse_policy_stops_an_unstable_law(tmp_path):
-    text = base_text().replace('law = "neo_hookean"\nmu_MPa = 0.1', 'preset = "yeoh_a10"\non_unstable = "refuse"')
-    proc = cli("run", str(write_variant(tmp_path, text)), "--out", str(tmp_path / "r"))
-    assert proc.returncode == 2
-    assert "not Drucker-stable" in proc.stderr and "I1-3 in 0.0069-0.0487" in proc.stderr
-    assert not (tmp_path / "r").exists()
+@pytest.mark.parametrize("row", LOADS)
+def test_loads_and_conditions(row, tmp_path, earlier, capsys):
+    refused(LOADS[row], tmp_path, earlier, capsys)
+
+
+@pytest.mark.parametrize("row", QUANTITIES)
+def test_quantities_and_stops(row, tmp_path, earlier, capsys):
+    refused(QUANTITIES[row], tmp_path, earlier, capsys)
+
+
+@pytest.mark.parametrize("row", SOLVER)
+def test_solver_and_petsc(row, tmp_path, earlier, capsys):
+    refused(SOLVER[row], tmp_path, earlier, capsys)
+
+
+@pytest.mark.parametrize("kind", ["pair", "self", "latin1"])
+def test_extends_cycles_and_encoding(kind, tmp_path, earlier, capsys):
+    from fem.cli import main
+
+    scene = tmp_path / "a.toml"
+    if kind == "pair":
+        scene.write_text('[scene]\nextends = "b.toml"\nname = "a"\n')
+        (tmp_path / "b.toml").write_text('[scene]\nextends = "a.toml"\nname = "b"\n')
+        needle = "scene.extends forms a cycle (a.toml -> b.toml -> a.toml)"
+    elif kind == "self":
+        scene.write_text('[scene]\nextends = "a.toml"\nname = "a"\n')
+        needle = "scene.extends forms a cycle (a.toml -> a.toml)"
+    else:
+        scene.write_bytes(TUBE.read_text().replace("# ", "# \u00e9 ", 1).encode("latin-1"))
+        needle = "not UTF-8 text"
+    out = tmp_path / "results" / "run"
+    shutil.copytree(earlier, out)
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+    code = main(["run", str(scene), "--out", str(out), "--quiet"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and needle in lines[0], lines
+    assert snapshot(tmp_path) == before
 
 
 def test_scene_data_of_every_case_loads():
     from fem.scene import scene_from_dict
 
-    cases = Path(__file__).resolve().parents[1] / "cases"
+    cases = ROOT / "cases"
     files = sorted(cases.rglob("*.toml"))
     assert len(files) >= 16
     for p in files:
         scene_from_dict(scene_data(str(p.relative_to(cases).with_suffix(""))))
+
+
+# ---- as a user types them: a subprocess each -------------------------------------------------
+def test_unknown_key_as_a_user(tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(GEOMETRY["unknown_key"][0]())
+    proc = cli("run", str(scene), "--out", str(tmp_path / "r"))
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "scene.geometry.wall_colour" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr and not list(tmp_path.glob("r*"))
+
+
+def test_bad_petsc_type_as_a_user(tmp_path):
+    proc = cli("run", str(TUBE), "--out", str(tmp_path / "r"), "--no-render", "--petsc", "ksp_type=nonsense")
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "PETSc refused" in lines[0], proc.stderr
+    assert not list(tmp_path.glob("r*"))
+
+
+def test_missing_scene_file_as_a_user(tmp_path):
+    proc = cli("run", str(tmp_path / "nope.toml"))
+    assert proc.returncode == 2 and proc.stderr.startswith("error: ") and "cannot read" in proc.stderr
