@@ -3,7 +3,7 @@
 
 PYTHON   := .venv/bin/python
 DEB_PKGS := python3-dolfinx python3-gmsh python3-mpi4py python3-petsc4py python3-venv openmpi-bin \
-            libopenblas0-pthread python3-scipy
+            libopenblas0-pthread python3-scipy paraview xvfb
 CASE     ?= bending/8-10-16_dragon_skin_10_free
 FIDELITY ?= fast
 NP       ?= 2

@@ -10,8 +10,9 @@ Discrepancies (as the paper's AD / MD, over the configurations or pressure point
                   the six configurations, MD the largest.
   vs FEM          per configuration, |theta_model(p) - theta_FEM(p)| in degrees over the FEM's
                   converged pressures; AD the mean, MD the largest.
-FEM curves are read from ``results/bending/<profile>_<silicone>_free/history.json`` when they
-exist; a missing FEM result is reported as "missing", never as zero.
+FEM curves are read from ``results/bending/<profile>_<silicone>_free/`` (``make bending``) or,
+failing that, from a ``results/<profile>_<silicone>_free-<fidelity>/`` that ``make case`` wrote;
+the record names the folder used.  A missing FEM result is reported as "missing", never as zero.
 """
 
 from __future__ import annotations
@@ -50,15 +51,32 @@ def case_model_inputs(profile: str, silicone: str, kind: str = "free") -> tuple[
     return design, silicone_of(mat)
 
 
-def fem_curve(results: Path, profile: str, silicone: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """(pressure_kPa, angle_deg) of the FEM free-bending run, or None if there is none."""
-    hist = results / "bending" / f"{profile}_{silicone}_free" / "history.json"
-    if not hist.exists():
+def fem_folder(results: Path, profile: str, silicone: str) -> Path | None:
+    """The FEM free-bending result to compare with: the study's ``results/bending/<name>/``
+    (``make bending``), else a ``results/<name>-<fidelity>/`` of ``make case`` / ``fem run``
+    (accurate before fast), skipping any whose sidecar says it is not complete."""
+    name = f"{profile}_{silicone}_free"
+    rank = {"accurate": 0, "fast": 1}
+    found = sorted(results.glob(f"{name}-*"), key=lambda p: (rank.get(p.name[len(name) + 1:], 2), p.name))
+    for folder in [results / "bending" / name, *found]:
+        if not (folder / "history.json").exists():
+            continue
+        side = folder / "sidecar.json"
+        if side.exists() and json.loads(side.read_text()).get("status") not in ("completed", "stopped"):
+            continue
+        return folder
+    return None
+
+
+def fem_curve(results: Path, profile: str, silicone: str) -> tuple[np.ndarray, np.ndarray, Path] | None:
+    """(pressure_kPa, angle_deg, folder) of the FEM free-bending run, or None if there is none."""
+    folder = fem_folder(results, profile, silicone)
+    if folder is None:
         return None
-    steps = json.loads(hist.read_text())["steps"]
+    steps = json.loads((folder / "history.json").read_text())["steps"]
     if not steps:
         return None
-    return (np.array([s["pressure_kPa"] for s in steps]), np.array([s["tip_angle_deg"] for s in steps]))
+    return (np.array([s["pressure_kPa"] for s in steps]), np.array([s["tip_angle_deg"] for s in steps]), folder)
 
 
 def fem_p180(p: np.ndarray, a: np.ndarray) -> float | None:
@@ -92,7 +110,7 @@ def compare(results: Path, out: Path) -> dict:
             fem = fem_curve(results, profile, silicone)
             rec = {"profile": profile, "silicone": silicone, "exp_p180_kPa": p_exp,
                    "sun_p180_kPa": p180["sun"], "polygerinos_p180_kPa": p180["polygerinos"],
-                   "fem_p180_kPa": fem_p180(*fem) if fem else None, "fem": "present" if fem else "missing"}
+                   "fem_p180_kPa": fem_p180(*fem[:2]) if fem else None, "fem": str(fem[2]) if fem else "missing"}
             for key, model in models.items():
                 rec[f"{key}_vs_exp_rel"] = abs(p180[key] - p_exp) / p_exp
                 if fem:
@@ -114,7 +132,7 @@ def compare(results: Path, out: Path) -> dict:
                 for i, p in enumerate(pressures):
                     w.writerow([f"{p:.4f}", f"{curves['sun'][i]:.4f}", f"{curves['polygerinos'][i]:.4f}", "analytic"])
                 if fem:
-                    for p, a in zip(*fem):
+                    for p, a in zip(fem[0], fem[1]):
                         w.writerow([f"{p:.4f}", "", "", f"fem {a:.4f}"])
                 else:
                     w.writerow(["", "", "", "fem missing"])

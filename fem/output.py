@@ -244,47 +244,17 @@ class ResultFolder:
             (self.path / name).write_text(text)
 
     # ---------------------------------------------------------------- render
-    def render(self, title: str) -> str:
-        """deformed.vtu (the deformed mesh with |u|, for ParaView) and an off-screen deformed.png.
-
-        The PNG is drawn by ``fem.render`` in a child process: VTK's software OpenGL crashes
-        (std::bad_alloc) when it shares a process with the PETSc/MUMPS stack here.
-        """
-        from dolfinx import plot
+    def render(self, title: str, mirror: tuple[str, ...] = (), png: bool = True) -> str:
+        """final_state.vtu, the ParaView script view.py and (``png``) deformed.png of the last
+        converged state (``fem.view``); ``mirror``: the axes of the symmetry planes to mirror on."""
+        from .view import render_png, write_final_state, write_paraview_script
 
         self._update()
-        topo, _, x = plot.create_vtk_mesh(self.Vout)
-        disp = self.u_out.x.array.reshape(-1, 3)
-        gathered = self.comm.gather((topo, x, disp), root=0)
-        if self.comm.rank != 0:
+        if write_final_state(self.path, self.u_out, self.region_out, self.comm) is None:
             return ""
-        import meshio
-
-        # VTK connectivity of a P2 tet lists its 10 nodes in VTK order: meshio's tetra10.
-        npe = int(topo[0])
-        cells, points, ulist, offset = [], [], [], 0
-        for topo_r, x_r, d_r in gathered:
-            conn = topo_r.reshape(-1, npe + 1)[:, 1:] + offset
-            cells.append(conn)
-            points.append(x_r + d_r)
-            ulist.append(d_r)
-            offset += len(x_r)
-        kind = {4: "tetra", 10: "tetra10"}[npe]
-        u_all = np.concatenate(ulist)
-        m = meshio.Mesh(np.concatenate(points), [(kind, np.concatenate(cells))],
-                        point_data={"displacement_mm": u_all, "u_magnitude_mm": np.linalg.norm(u_all, axis=1)})
-        vtu = self.path / "deformed.vtu"
-        m.write(vtu)
-        try:
-            cmd = [sys.executable, "-m", "fem.render", str(vtu), str(self.path / "deformed.png"), title]
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            return f"render failed: {exc}"
-        if proc.returncode != 0 or not (self.path / "deformed.png").exists():
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
-            print(f"warning: no PNG render ({tail[0]})", flush=True)
-            return f"render failed: {tail[0]}"
-        return "deformed.png"
+        if self.comm.rank == 0:
+            write_paraview_script(self.path)
+        return render_png(self.path, title, mirror) if png else ""
 
     # ---------------------------------------------------------------- finish
     def close(self) -> None:

@@ -20,7 +20,7 @@ from .output import ResultFolder, check_out, command_line, project_version, vers
 from .problem import build_mechanics
 from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation, radial_pressure, reference_radius
-from .scene import load_scene
+from .scene import builder_names, load_scene
 from .solver import MinDetF, NewtonSolver, VolumeControlledNewton, ramp
 from .strain_range import I1barRange
 
@@ -163,7 +163,9 @@ def run_scene(
         t_ref = time.perf_counter()
 
         status = ("stopped" if result.stopped_early else "completed") if result.completed else "incomplete"
-        png = folder.render(f"{scene.name} [{fid_name}] {scene.describe(result.t_reached)}") if render and rows else ""
+        mirror = tuple(axis for surface, axis in builder_names(scene).mirror if surface in tags.facets)
+        png = folder.render(f"{scene.name} [{fid_name}] {scene.describe(result.t_reached)}",
+                            mirror) if render and rows else ""
         wall = {"mesh_s": t_mesh - t_start, "setup_s": t_setup - t_mesh, "solve_s": t_solve - t_setup,
                 "reference_s": t_ref - t_solve, "total_s": time.perf_counter() - t_start,
                 "assemble_s": sum(s.assemble_s for s in result.steps),
@@ -189,7 +191,7 @@ def run_scene(
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),
             "error_rel_max": error_rel,
             "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
-            "fields_time_axis": scene.time_axis(),
+            "fields_time_axis": scene.time_axis(), "view": {"mirror": list(mirror)},
         })
         if status == "incomplete":
             folder.write_text("INCOMPLETE", result.message + "\n")

@@ -47,10 +47,15 @@ def check_scene(scene: Scene) -> Scene:
     scene = dataclasses.replace(scene, geometry=geo)
     for name, fid in scene.fidelities.items():
         _check_quadrature(f"scene.fidelity.{name}.quadrature_degree", fid.quadrature_degree)
-    _check_names(scene, geometry_builder(scene.geometry_builder).names(**geo))
+    _check_names(scene, builder_names(scene))
     for region, spec in scene.materials.items():
         resolve_material(region, spec)
     return scene
+
+
+def builder_names(scene: Scene) -> TagNames:
+    """The names the scene's builder declares for its dimensions."""
+    return geometry_builder(scene.geometry_builder).names(**scene.geometry)
 
 
 def _check_geometry(bname: str, table: dict[str, Any]) -> dict[str, Any]:

@@ -144,7 +144,7 @@ def names_actuator(*, half: bool = True, fixation_mm: float = 0.0, **_: object) 
     facets = ["cavity", "base", "tip", "bottom", "tip_bottom", "top", "side"]
     facets += ["sym"] * half + ["fixation"] * (fixation_mm > 0)
     return TagNames(cells=("inner", "fiber", "outer", "scl", "cap"), facets=tuple(facets),
-                    lines=("tip_nose_bottom", "neutral_line"))
+                    lines=("tip_nose_bottom", "neutral_line"), mirror=(("sym", "z"),) if half else ())
 
 
 register("actuator", validate_actuator, build_actuator, names_actuator, takes_mesh_size=True)

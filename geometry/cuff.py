@@ -183,7 +183,9 @@ def names_cuff(*, model: str = "single", chambers: int = 6, symmetry: str = "qua
     n = 1 if model == "single" else chambers
     facets = ["cavity", "edge", "bottom", "top"]
     facets += ["free"] * (n > 1 or periodic) + ["sym_x", "sym_y"] * (symmetry == "quarter") + ["period"] * periodic
-    return TagNames(cells=("base", "wall", "top"), facets=tuple(facets), lines=("top_centre_line",))
+    quarter = symmetry == "quarter"
+    return TagNames(cells=("base", "wall", "top"), facets=tuple(facets), lines=("top_centre_line",),
+                    mirror=(("sym_x", "x"), ("sym_y", "y")) if quarter else ())
 
 
 register("cuff", validate_cuff, build_cuff, names_cuff, takes_mesh_size=True)

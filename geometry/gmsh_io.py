@@ -40,6 +40,9 @@ class TagNames:
     cells: tuple[str, ...]
     facets: tuple[str, ...]
     lines: tuple[str, ...] = ()
+    # (surface, axis) of every symmetry plane through the origin the model is cut on, normal
+    # to that axis: a view mirrors the solid there to show the whole body
+    mirror: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)

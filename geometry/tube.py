@@ -101,11 +101,13 @@ def _physical(cells: dict[str, list[int]], facets: dict[str, list[int]]) -> Tags
 def names_tube(*, sector_deg: float = 90.0, **_: object) -> TagNames:
     """A full ring has no cut faces, a half ring's both lie on y = 0, a quarter has both planes."""
     cuts = {90.0: ("sym_y", "sym_x"), 180.0: ("sym_y",)}.get(sector_deg, ())
-    return TagNames(cells=("wall",), facets=("inner", "outer", "bottom", "top", *cuts))
+    return TagNames(cells=("wall",), facets=("inner", "outer", "bottom", "top", *cuts),
+                    mirror=tuple((c, c[-1]) for c in cuts))
 
 
 def names_sphere(**_: object) -> TagNames:
-    return TagNames(cells=("wall",), facets=("inner", "outer", "sym_x", "sym_y", "sym_z"))
+    return TagNames(cells=("wall",), facets=("inner", "outer", "sym_x", "sym_y", "sym_z"),
+                    mirror=(("sym_x", "x"), ("sym_y", "y"), ("sym_z", "z")))
 
 
 register("tube", validate_tube, build_tube, names_tube)

@@ -144,6 +144,26 @@ def test_compare_reads_a_fem_curve(tmp_path):
     assert rec["sun_vs_fem_AD_deg"] is not None and rec["sun_vs_fem_MD_deg"] >= rec["sun_vs_fem_AD_deg"]
 
 
+def test_compare_uses_what_make_case_wrote(tmp_path):
+    """After ``make case`` the FEM result sits in results/<scene>-<fidelity>/: compare uses it
+    (and names it); an incomplete one is not used."""
+    import json
+
+    from analytic.compare import compare
+
+    results = tmp_path / "results"
+    steps = [{"pressure_kPa": p, "tip_angle_deg": 2.0 * p} for p in np.linspace(0, 120, 13)]
+    for name, status in (("8-10-16_dragon_skin_10_free-fast", "completed"),
+                         ("8-14-16_ecoflex_0030_free-fast", "incomplete")):
+        (results / name).mkdir(parents=True)
+        (results / name / "history.json").write_text(json.dumps({"steps": steps}))
+        (results / name / "sidecar.json").write_text(json.dumps({"status": status}))
+    recs = {(r["profile"], r["silicone"]): r for r in compare(results, tmp_path / "compare")["configurations"]}
+    assert recs[("8-10-16", "dragon_skin_10")]["fem_p180_kPa"] == pytest.approx(90.0)
+    assert recs[("8-10-16", "dragon_skin_10")]["fem"].endswith("8-10-16_dragon_skin_10_free-fast")
+    assert recs[("8-14-16", "ecoflex_0030")]["fem"] == "missing"
+
+
 def test_rigid_tip_extension_support_and_limit():
     """A rigid arm e beyond the bending segment: the support condition w(L) + e w'(L) = 0 holds,
     e = 0 gives 3 M / (2 L), and a longer arm needs less force for the same moment."""

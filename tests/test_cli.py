@@ -12,7 +12,7 @@ def test_run_writes_a_complete_result_folder(tmp_path):
     proc = cli("run", "cases/tube_neohooke.toml", "--out", str(out), "--petsc", "mat_mumps_icntl_14=90")
     assert proc.returncode == 0, proc.stderr
     for name in ("fields.xdmf", "fields.h5", "history.csv", "history.json", "sidecar.json", "deformed.png",
-                 "deformed.vtu"):
+                 "final_state.vtu", "view.py"):
         assert (out / name).exists(), name
     side = json.loads((out / "sidecar.json").read_text())
     assert side["status"] == "completed" and side["ranks"] == 1

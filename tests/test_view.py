@@ -1,0 +1,77 @@
+"""What a user looks at: final_state.vtu (reference mesh + displacement), the full-body
+mirror of a cut model, and the ParaView script, run under xvfb-run as a user would."""
+
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+
+
+@pytest.fixture(scope="module")
+def tube_result(tmp_path_factory):
+    from fem.run import run_scene
+
+    out = tmp_path_factory.mktemp("view") / "tube"
+    summary = run_scene(ROOT / "cases" / "tube_neohooke.toml", out=out, quiet=True, fields=True, render=True)
+    assert summary.ok
+    return out
+
+
+def test_final_state_is_the_reference_mesh_plus_the_displacement(tube_result):
+    """Warping once is right: the points are the reference ones (inner wall at r = 10 mm) and
+    the inner wall's mean |X + u| is the run's inner radius."""
+    import meshio
+
+    m = meshio.read(tube_result / "final_state.vtu")
+    r = np.hypot(m.points[:, 0], m.points[:, 1])
+    inner = np.isclose(r, 10.0, atol=1e-6)
+    assert inner.sum() > 20 and r.min() == pytest.approx(10.0, abs=1e-6)
+    u = m.point_data["displacement_mm"]
+    r_def = np.hypot(m.points[inner, 0] + u[inner, 0], m.points[inner, 1] + u[inner, 1])
+    steps = json.loads((tube_result / "history.json").read_text())["steps"]
+    assert r_def.mean() == pytest.approx(steps[-1]["inner_radius_mm"], rel=2e-3)
+    side = json.loads((tube_result / "sidecar.json").read_text())
+    assert sorted(side["view"]["mirror"]) == ["x", "y"] and side["fields_time_axis"] == "p_kPa"
+
+
+def test_mirror_reflects_the_displacement_with_the_body(tube_result):
+    """The quarter tube mirrored on x = 0 and y = 0: four parts; on each symmetry plane the
+    displacement of a part and of its mirror image coincide (a continuous full-body field)."""
+    import pyvista
+
+    from fem.render import whole_body
+
+    grid = pyvista.read(tube_result / "final_state.vtu")
+    parts = whole_body(grid, ["x", "y"])
+    assert len(parts) == 4
+    X, U = np.asarray(parts[0].points), np.asarray(parts[0]["displacement_mm"])
+    Xm, Um = np.asarray(parts[1].points), np.asarray(parts[1]["displacement_mm"])
+    np.testing.assert_allclose(Xm[:, 0], -X[:, 0], atol=1e-12)
+    np.testing.assert_allclose(Um[:, 0], -U[:, 0], atol=1e-12)
+    on_plane = np.abs(X[:, 0]) < 1e-9
+    assert on_plane.sum() > 10
+    np.testing.assert_allclose(Um[on_plane], U[on_plane], atol=1e-9 * np.abs(U).max() + 1e-12)
+
+
+@pytest.mark.skipif(shutil.which("pvpython") is None or shutil.which("xvfb-run") is None,
+                    reason="ParaView (pvpython) and xvfb-run are installed by make setup (Debian paraview, xvfb)")
+def test_paraview_script_renders_the_vtu_and_the_series_alike(tube_result):
+    """view.py under xvfb-run: from final_state.vtu and from the XDMF series' last time, two
+    independent read paths of the same state give the same picture (mean pixel difference
+    below 1 %), and the body fills a fair part of it."""
+    from PIL import Image
+
+    for args in ([], ["--series"]):
+        proc = subprocess.run(["xvfb-run", "-a", "pvpython", "view.py", *args], cwd=tube_result,
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    a = np.asarray(Image.open(tube_result / "view.png").convert("RGB"), dtype=float)
+    b = np.asarray(Image.open(tube_result / "view_series.png").convert("RGB"), dtype=float)
+    assert a.shape == b.shape
+    assert np.abs(a - b).mean() / 255 < 0.01
+    background = a[5, 5]
+    assert (np.abs(a - background).sum(axis=2) > 30).mean() > 0.1
