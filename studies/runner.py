@@ -60,13 +60,15 @@ def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
             "history": json.loads((out / "history.json").read_text())["steps"]}
 
 
-def run_many(jobs: list[tuple[Path, Path]], fidelity: str, workers: int = 2, ranks: int = 1,
-             report: Callable[[str], None] = print, fields: bool = True) -> list[dict[str, Any]]:
-    """Run (scene, out) pairs on ``workers`` local slots; records in the order given.  A pair
-    whose ``out`` already holds a finished run of the same scene text is not run again."""
-    def one(job: tuple[Path, Path]) -> dict[str, Any]:
-        rec = load_record(*job) or run_case(job[0], job[1], fidelity, ranks, fields)
-        report(f"  {job[1].name}: {rec.get('status', rec.get('error'))} ({rec['wall_s']:.0f} s)")
+def run_many(jobs: list[tuple[Path, Path]] | list[tuple[Path, Path, str]], fidelity: str = "fast", workers: int = 2,
+             ranks: int = 1, report: Callable[[str], None] = print, fields: bool = True) -> list[dict[str, Any]]:
+    """Run (scene, out) pairs, or (scene, out, fidelity) triples, on ``workers`` local slots;
+    records in the order given.  A job whose ``out`` already holds a finished run of the same
+    scene text is not run again."""
+    def one(job: tuple) -> dict[str, Any]:
+        scene, out, *own = job
+        rec = load_record(scene, out) or run_case(scene, out, own[0] if own else fidelity, ranks, fields)
+        report(f"  {out.name}: {rec.get('status', rec.get('error'))} ({rec['wall_s']:.0f} s)")
         return rec
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
