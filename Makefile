@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi bench compare bending validation cuff lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases lint clean
 
 setup: .venv/.setup-done
 
@@ -38,6 +38,10 @@ test-fast: setup
 
 test-mpi: setup
 	$(PYTHON) -m pytest -q -m mpi tests
+
+# Every shipped case unchanged at its cheapest fidelity against tests/case_records.toml (~30 min).
+test-cases: setup
+	SPA_ALL_CASES=1 $(PYTHON) -m pytest -q tests/test_cases.py
 
 bench: setup
 	$(PYTHON) -m fem.bench --np $(NP)
@@ -64,6 +68,10 @@ validation: setup
 # for the three Yeoh silicones, reduced-vs-full, volume control, leg contact.
 cuff: setup
 	$(PYTHON) -m studies.cuff --np $(NP)
+
+# Every shipped case unchanged at its cheapest fidelity, one key number each: results/cases/.
+cases: setup
+	$(PYTHON) -m studies.cases --workers $(NP)
 
 lint: setup
 	$(PYTHON) -m ruff check .

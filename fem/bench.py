@@ -12,23 +12,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
-import subprocess
 import sys
 from pathlib import Path
+
+from .launch import run_fem
 
 SCENES = ["tube_neohooke", "tube_yeoh", "tube_fiber", "sphere_neohooke"]
 BOUNDS = {"fast": 5e-3, "accurate": 5e-4}  # the solver-core issue's tube bounds
 
 
 def run_one(scene: str, fidelity: str, ranks: int, out: Path) -> dict:
-    cmd = [sys.executable, "-m", "fem", "run", f"cases/{scene}.toml", "--fidelity", fidelity, "--out", str(out),
-           "--no-render", "--no-fields", "--quiet"]
-    if ranks > 1:
-        cmd = [shutil.which("mpirun") or "mpirun", "-n", str(ranks), *cmd]
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    proc = run_fem("run", f"cases/{scene}.toml", "--fidelity", fidelity, "--out", str(out), "--no-render",
+                   "--no-fields", "--quiet", ranks=ranks)
     if proc.returncode != 0:
         return {"scene": scene, "fidelity": fidelity, "ranks": ranks, "status": "failed",
                 "message": (proc.stderr.strip().splitlines() or ["?"])[-1]}

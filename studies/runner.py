@@ -6,9 +6,6 @@ parallel beat ranks in parallel)."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -17,19 +14,15 @@ from typing import Any
 
 import numpy as np
 
-MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-           "OMPI_MCA_rmaps_base_oversubscribe": "1"}
+from fem.launch import run_fem
 
 
 def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool = True) -> dict[str, Any]:
     """Run one scene; its record holds the exit code, wall time and, for exit 0 or 3 (a ramp
     that ended short), the sidecar's status, message, DOFs, iterations and the history."""
-    cmd = [sys.executable, "-m", "fem", "run", str(scene), "--fidelity", fidelity, "--out", str(out), "--quiet",
-           "--no-render", *([] if fields else ["--no-fields"])]
-    if ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks), *cmd]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **MPI_ENV})
+    proc = run_fem("run", str(scene), "--fidelity", fidelity, "--out", str(out), "--quiet", "--no-render",
+                   *([] if fields else ["--no-fields"]), ranks=ranks)
     rec: dict[str, Any] = {"scene": str(scene), "exit_code": proc.returncode, "wall_s": time.perf_counter() - t0}
     if proc.returncode not in (0, 3):
         lines = proc.stderr.strip().splitlines()

@@ -1,0 +1,35 @@
+"""Starting ``python -m fem ...`` in a process of its own, under ``mpirun -n N`` when N > 1.
+
+The one place for the command line and the environment mpirun needs here (as root it refuses
+to start without the two OMPI_ALLOW variables; more ranks than cores needs oversubscribe):
+the study runner, the benchmark and the tests all launch runs through it.  Imports no FEM code.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+           "OMPI_MCA_rmaps_base_oversubscribe": "1"}
+
+
+def fem_command(*args: str, ranks: int = 1) -> list[str]:
+    cmd = [sys.executable, "-m", "fem", *args]
+    return [shutil.which("mpirun") or "mpirun", "-n", str(ranks), *cmd] if ranks > 1 else cmd
+
+
+def fem_env() -> dict[str, str]:
+    """This environment, the mpirun variables, and this checkout on PYTHONPATH."""
+    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    return {**os.environ, **MPI_ENV, "PYTHONPATH": path}
+
+
+def run_fem(*args: str, ranks: int = 1, cwd: Path | None = None,
+            timeout: float | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(fem_command(*args, ranks=ranks), cwd=cwd, capture_output=True, text=True, env=fem_env(),
+                          timeout=timeout)

@@ -1,0 +1,71 @@
+"""Every shipped case as shipped (``studies/cases.py`` says which files and which key number).
+
+* Every case file, bases included, passes the checks a run makes before meshing, and its
+  builder's CAD model carries exactly the names the scene was checked against (seconds).
+* A case runs unchanged at its cheapest fidelity, as ``python -m fem run`` in its own process,
+  and its key number matches its regression record (``tests/case_records.toml``, written by
+  ``python -m studies.cases --records``) within the record's ``rel_tol``; a case recorded as
+  incomplete must still end incomplete with the same message.  A verification case's error
+  against its exact 1D reference must stay within 10 % of the recorded one.
+
+``make test`` runs the six verification cases, one cuff chamber of each outcome and one
+free-bending actuator; ``SPA_ALL_CASES=1`` (``make test-cases``) runs all of them (about 30 min
+on 2 cores: the twelve bending cases take 80-150 s each).
+"""
+
+import os
+import tomllib
+
+import pytest
+
+from studies.cases import CASES, cheapest_fidelity, error_rel, key_number, shipped_cases
+
+from conftest import ROOT
+
+RECORDS = tomllib.loads((ROOT / "tests" / "case_records.toml").read_text())
+IN_MAKE_TEST = ["tube_neohooke", "tube_yeoh", "tube_fiber", "sphere_neohooke", "sphere_volume",
+                "sphere_pressure_limit", "cuff/chamber_a15", "cuff/chamber_a10", "bending/8-10-16_dragon_skin_10_free"]
+ALL = os.environ.get("SPA_ALL_CASES") == "1"
+
+
+def test_every_case_has_a_record():
+    assert sorted(RECORDS) == shipped_cases()
+
+
+@pytest.mark.parametrize("path", sorted(str(p.relative_to(CASES)) for p in CASES.rglob("*.toml")))
+def test_every_case_is_checked_before_meshing(path):
+    from fem.scene import builder_names, load_scene
+    from geometry import builder
+    from geometry.gmsh_io import expected_cells, gmsh_session
+
+    scene = load_scene(CASES / path)
+    fid = scene.fidelities[cheapest_fidelity(path[:-5])]
+    b = builder(scene.geometry_builder)
+    declared = builder_names(scene)
+    with gmsh_session(scene.name) as gmsh:
+        kw = {"mesh_size_mm": fid.mesh_size_mm} if b.takes_mesh_size else {}
+        tags = b.build(**scene.geometry, **kw)
+        built = {n for n, t in tags.facets.items() if gmsh.model.getEntitiesForPhysicalGroup(2, t).size}
+        cells = expected_cells(tags, gmsh, fid.mesh_size_mm)
+    assert set(tags.cells) == set(declared.cells) and built == set(declared.facets)
+    assert 100 < cells < 2_000_000, cells
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [c for c in shipped_cases() if ALL or c in IN_MAKE_TEST])
+def test_case_runs_unchanged(case, tmp_path):
+    from studies.runner import run_case
+
+    record = RECORDS[case]
+    fidelity = cheapest_fidelity(case)
+    assert fidelity == record["fidelity"]
+    rec = run_case(CASES / f"{case}.toml", tmp_path / "run", fidelity, fields=False)
+    assert rec["exit_code"] in (0, 3), rec.get("error")
+    assert rec["status"] == record["status"], rec["message"]
+    if "value" not in record:
+        assert rec["message"].startswith(record["message"]), rec["message"]
+        return
+    value = key_number(case, rec["history"])
+    assert value == pytest.approx(record["value"], rel=record["rel_tol"]), (record["quantity"], record["how"])
+    if "error_rel" in record:
+        assert error_rel(rec["history"]) <= 1.1 * record["error_rel"] + 1e-12
