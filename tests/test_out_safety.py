@@ -93,9 +93,10 @@ def test_sigterm_keeps_the_converged_steps(tmp_path):
     scene = tmp_path / "slow.toml"
     scene.write_text(f'[scene]\nextends = "{ROOT / TUBE}"\nname = "slow"\n'
                      '[fidelity.fast]\nmesh_size_mm = 1.6\ndt_initial = 0.002\ndt_max = 0.002\n')
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.Popen([sys.executable, "-m", "fem", "run", str(scene), "--out", str(out), "--no-render"],
-                         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    from fem.launch import fem_command, fem_env
+
+    p = subprocess.Popen(fem_command("run", str(scene), "--out", str(out), "--no-render"),
+                         cwd=ROOT, env=fem_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t0 = time.time()
     for line in p.stdout:  # wait for a few converged steps
         if line.startswith("step   3"):
