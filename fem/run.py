@@ -74,10 +74,12 @@ def run_scene(
         raise SceneError(why)
     try:
         mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
-                                         comm, say=None if quiet else print)
+                                         comm, say=None if quiet else (lambda m: _say(comm, False, m)))
     except GeometryError as exc:  # name the fidelity whose mesh size it is
         raise GeometryError(str(exc).replace("fidelity.", f"scene.fidelity.{fid_name}.", 1)) from None
     t_mesh = time.perf_counter()
+    _say(comm, quiet, f"setting up: forms of {len(scene.materials)} region(s), {len(scene.pressures)} load(s), "
+                      f"{len(scene.qois)} QoI(s) (compiled on first use, then cached)")
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
     qois = build_qois(mech)
     strain_range = I1barRange(mech, fid.quadrature_degree)

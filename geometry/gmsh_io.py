@@ -129,11 +129,11 @@ def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int,
                             f"{need / 2 ** 30:.0f} GiB for Gmsh alone, more than half of this machine's "
                             f"{have / 2 ** 30:.0f} GiB; "
                             "use a larger mesh size")
-    if say is not None:
-        say(f"meshing '{b.name}' at {mesh_size_mm:g} mm: {'' if tags.cells_expected else 'about '}{cells:,} cells, "
-            f"about {need / 2 ** 20:,.0f} MiB for Gmsh")
     mesh_options(gmsh, mesh_size_mm, order)
     with default_signals():
+        if say is not None:
+            say(f"meshing '{b.name}' at {mesh_size_mm:g} mm: {'' if tags.cells_expected else 'about '}{cells:,} "
+                f"cells, about {need / 2 ** 20:,.0f} MiB for Gmsh")
         gmsh.model.mesh.generate(3)
         if order > 1:
             gmsh.model.mesh.setOrder(order)

@@ -141,3 +141,27 @@ def test_rerun_reproduces_the_qois_and_the_command_pastes_back(tmp_path):
     for a, b in zip(h1, h2):  # both QoIs, the appended one included
         for k in ("inner_radius_mm", "outer_radius_mm"):
             assert b[k] == pytest.approx(a[k], rel=1e-12)
+
+
+@pytest.mark.slow
+def test_sigterm_while_meshing_ends_the_run_at_once(tmp_path):
+    """Gmsh runs in C: a Python handler would only run once it returns.  While meshing, SIGTERM
+    takes its default action (the process ends, exit -15; nothing converged is lost) and the
+    next run on the same --out finds the stale lock and runs."""
+    from fem.launch import fem_command, fem_env
+
+    scene = tmp_path / "big.toml"
+    scene.write_text(f'[scene]\nextends = "{ROOT / TUBE}"\nname = "big"\n[fidelity.fast]\nmesh_size_mm = 0.3\n')
+    out = tmp_path / "big"
+    p = subprocess.Popen(fem_command("run", str(scene), "--out", str(out), "--no-render", "--no-fields"),
+                         cwd=ROOT, env=fem_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in p.stdout:  # the meshing line comes right before Gmsh meshes (about 7 s here)
+        if line.startswith("meshing"):
+            break
+    p.send_signal(signal.SIGTERM)
+    p.wait(timeout=120)
+    assert p.returncode == -signal.SIGTERM, p.stderr.read()
+    assert not out.exists() and not list(tmp_path.glob("big.partial-*"))
+    proc = cli("run", TUBE, "--out", str(out), "--no-render", "--no-fields", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert not (tmp_path / "big.lock").exists()
