@@ -151,6 +151,28 @@ def _max_component(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], f
     return value
 
 
+def _max_principal_strain(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
+    """Largest principal nominal strain lambda_max - 1 (-) over the quadrature points of the
+    cells of ``regions`` (all regions if none): lambda_max^2 is the largest eigenvalue of
+    C = F^T F.  A durability measure: silicones tear at a few hundred percent."""
+    import basix
+
+    names = spec.regions or tuple(mech.cell_names)
+    pts, _ = basix.make_quadrature(basix.CellType.tetrahedron, mech.fidelity.quadrature_degree)
+    expr = fem.Expression(mech.F.T * mech.F, pts)
+    n_owned = mech.mesh.topology.index_map(3).size_local
+    cells = np.concatenate([mech.cell_tags.find(mech.cell_names[r]) for r in names])
+    cells = np.unique(cells[cells < n_owned]).astype(np.int32)
+    comm = mech.mesh.comm
+
+    def value() -> float:
+        C = expr.eval(cells).reshape(-1, 3, 3) if cells.size else np.eye(3)[None]
+        local = float(np.sqrt(np.linalg.eigvalsh(C)[:, -1].max()))
+        return comm.allreduce(local, op=MPI.MAX) - 1.0
+
+    return value
+
+
 class ContactFacets:
     """Per owned cell with a contact-surface facet: (cells, deformed centroid (n x 3, mm),
     deformed area (mm^2), contact pressure (kPa) = int k <g>_+ dA / int da).  Integrals with a
@@ -250,7 +272,7 @@ class LineDeflection:
 KINDS = {"mean_radius": _mean_radius, "mean_displacement": _mean_displacement,
          "max_displacement": _max_displacement, "pressure": _pressure, "tip_angle": _tip_angle,
          "reaction": _reaction, "line_deflection": LineDeflection, "cavity_volume": _cavity_volume,
-         "max_component": _max_component, "contact": _contact}
+         "max_component": _max_component, "contact": _contact, "max_principal_strain": _max_principal_strain}
 
 
 # What each kind reads from its [[qoi]] table besides name and kind (checked before meshing).

@@ -143,6 +143,9 @@ def _check_names(scene: Scene, names: TagNames) -> None:
             surfaces(f"{where}.surface", (q.surface,))
         if q.line:
             line(f"{where}.line", q.line)
+        for r in q.regions:
+            if r not in names.cells:
+                fail(f"{where}.regions", f"no volume '{r}' (geometry has {', '.join(names.cells)})")
         if q.kind == "reaction" and (q.bc, q.axes) not in bc_names:
             fail(f"{where}.bc", f"no [[bc]] named '{q.bc}' fixing '{q.axes}'")
         if q.kind == "contact" and scene.contact is None:

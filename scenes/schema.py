@@ -152,6 +152,7 @@ class QoISpec:
     bc: str = ""  # the [[bc]] whose reaction a "reaction" QoI sums
     line: str = ""  # a named line of the geometry (line_deflection)
     scale: float = 1.0  # e.g. 2 for a force of a half model cut on its symmetry plane
+    regions: tuple[str, ...] = ()  # the volumes a field QoI looks at (max_principal_strain); () = all
 
 
 @dataclass(frozen=True)

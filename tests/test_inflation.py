@@ -117,3 +117,19 @@ def test_sphere_cavity_volume_matches_the_radial_solution(tmp_path):
     for r in s.steps:
         exact = 4.0 / 3.0 * np.pi * r["reference_inner_radius_mm"] ** 3
         assert r["cavity_volume_mm3"] == pytest.approx(exact, rel=3 * FAST)
+
+
+def test_max_principal_strain_is_the_inner_hoop_stretch(tmp_path):
+    """Plane-strain tube: the hoop stretch r/R is kinematic (compressible or not) and is the
+    largest principal stretch (lambda_r = J / lambda_theta < 1), largest at the inner wall, a/A.
+    The QoI is the maximum over quadrature points of the discrete field, which overshoots a/A
+    by the pointwise gradient error: measured 0.51 % / 0.37 % / 0.09 % of the stretch at 1.6 /
+    0.8 / 0.4 mm.  At 1.6 and 0.8 mm it must lie within 0.6 % of a/A and get closer."""
+    def edit(d):
+        d["qoi"].append({"name": "strain_max", "kind": "max_principal_strain", "regions": ["wall"]})
+    errors = []
+    for h in (1.6, 0.8):
+        last = run(variant("tube_neohooke", edit, mesh_size_mm=h), tmp_path, f"h{h}").steps[-1]
+        exact = last["inner_radius_mm"] / 10.0
+        errors.append(abs(1.0 + last["strain_max"] - exact) / exact)
+    assert errors[0] < 6e-3 and errors[1] < errors[0], errors

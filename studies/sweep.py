@@ -1,0 +1,299 @@
+"""A parameter sweep as data: a study spec (TOML) over scenes, no Python needed.
+
+    python -m studies.sweep studies/specs/fiber_wall.toml [--workers 2] [--out results/<name>]
+
+The spec names the scenes each design extends, the geometry values to sweep and the numbers
+to report::
+
+    [study]
+    name = "fiber_wall"               # results/<name>/
+    fidelity = "fast"                 # a fidelity of the scenes, or one defined in [fidelity]
+
+    [[base]]                          # one family member (e.g. a silicone): a scene per run kind
+    label = "dragon_skin_10"
+    scenes = { free = "../../cases/bending/8-10-16_dragon_skin_10_free.toml" }   # relative to the spec
+
+    [[sweep]]                         # the product of these values; several [[sweep]] tables add up
+    wc_mm = [8.0]
+    wf_mm = { from = 9.5, to = 14.0, steps = 7 }
+
+    [[report]]                        # one number per design and base
+    name = "p180_kPa"
+    run = "free"
+    quantity = "pressure_kPa"
+    at = { qoi = "tip_angle_deg", value = 180.0 }   # where that QoI first reaches the value;
+                                                    # or how = "max" / "last"
+
+    [add.free]                        # optional: [[qoi]] entries added to the scenes of a run kind
+    qoi = [{ name = "strain_max", kind = "max_principal_strain", regions = ["inner"] }]
+
+    [fidelity.coarse]                 # optional: a fidelity added to every generated scene
+    mesh_size_mm = 8.0
+
+Each design of each base becomes a scene file ``<out>/scenes/<base>_<kind>_<design>.toml`` that
+extends the base scene with the design's geometry values; it is checked (``fem.scene``) before
+anything runs, so a value the geometry cannot take fails at once with one line naming it.  Runs
+go through ``studies.runner.run_many`` (one process per scene, finished runs are resumed).
+Writes ``<out>/sweep.json``: per base and design, the values, each run's status and the reports.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scenes import SceneError
+
+from .runner import run_many
+
+
+def _fail(where: str, msg: str) -> SceneError:
+    return SceneError(f"{where}: {msg}")
+
+
+@dataclass(frozen=True)
+class Report:
+    name: str
+    run: str
+    quantity: str
+    how: str = "at"  # "at" (first crossing of at_qoi = at_value), "max", "last"
+    at_qoi: str = ""
+    at_value: float | str = math.nan  # a number, or the name of a base's param
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    fidelity: str
+    description: str
+    path: Path
+    bases: dict[str, dict[str, Path]]  # label -> run kind -> scene
+    params: dict[str, dict[str, float]]  # label -> named numbers a report's ``at.value`` may name
+    designs: list[dict[str, float]]
+    reports: list[Report]
+    add: dict[str, dict[str, Any]] = field(default_factory=dict)
+    fidelity_table: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def kinds(self) -> list[str]:
+        return sorted({k for scenes in self.bases.values() for k in scenes})
+
+
+def _values(where: str, v: Any) -> list[float]:
+    if isinstance(v, dict):
+        if set(v) != {"from", "to", "steps"}:
+            raise _fail(where, "a range is { from = ..., to = ..., steps = N }")
+        if not (isinstance(v["steps"], int) and v["steps"] >= 2):
+            raise _fail(f"{where}.steps", f"{v['steps']!r} must be an integer >= 2")
+        try:
+            lo, hi = float(v["from"]), float(v["to"])
+        except (TypeError, ValueError):
+            raise _fail(where, "from and to must be numbers") from None
+        return [round(float(x), 6) for x in np.linspace(lo, hi, v["steps"])]
+    if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                  for x in v):
+        raise _fail(where, f"{v!r} must be a non-empty list of numbers or a range table")
+    return [float(x) for x in v]
+
+
+def load_spec(path: Path) -> Spec:
+    """Read and check a study spec; SceneError with one line naming the field on any problem."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: malformed TOML ({exc})") from None
+    for key in data:
+        if key not in ("study", "base", "sweep", "report", "add", "fidelity"):
+            raise _fail(f"spec.{key}", "unknown section (expected study, base, sweep, report, add, fidelity)")
+    study = data.get("study")
+    if not isinstance(study, dict) or not isinstance(study.get("name"), str) or not study["name"]:
+        raise _fail("spec.study.name", "missing (the study's name: its result folder)")
+    for key in study:
+        if key not in ("name", "fidelity", "description"):
+            raise _fail(f"spec.study.{key}", "unknown key (expected name, fidelity, description)")
+    bases: dict[str, dict[str, Path]] = {}
+    params: dict[str, dict[str, float]] = {}
+    for i, b in enumerate(data.get("base", [])):
+        where = f"spec.base[{i}]"
+        if not isinstance(b, dict) or not {"label", "scenes"} <= set(b) <= {"label", "scenes", "params"} or \
+                not isinstance(b["scenes"], dict):
+            raise _fail(where, "needs label = \"...\" and scenes = { <run kind> = \"scene.toml\", ... } (and params)")
+        params[str(b["label"])] = {str(k): float(v) for k, v in b.get("params", {}).items()}
+        scenes = {}
+        for kind, rel in b["scenes"].items():
+            scene = (path.parent / str(rel)).resolve()
+            if not scene.is_file():
+                raise _fail(f"{where}.scenes.{kind}", f"no scene file {scene}")
+            scenes[kind] = scene
+        bases[str(b["label"])] = scenes
+    if not bases:
+        raise _fail("spec.base", "needs at least one [[base]] table")
+    designs: list[dict[str, float]] = []
+    for i, sw in enumerate(data.get("sweep", [])):
+        if not isinstance(sw, dict) or not sw:
+            raise _fail(f"spec.sweep[{i}]", "needs geometry keys with lists or ranges of values")
+        keys = list(sw)
+        axes = [_values(f"spec.sweep[{i}].{k}", sw[k]) for k in keys]
+        designs += [dict(zip(keys, combo)) for combo in itertools.product(*axes)]
+    if not designs:
+        raise _fail("spec.sweep", "needs at least one [[sweep]] table")
+    kinds = {k for s in bases.values() for k in s}
+    reports = []
+    for i, r in enumerate(data.get("report", [])):
+        where = f"spec.report[{i}]"
+        extra = set(r) - {"name", "run", "quantity", "at", "how"}
+        if extra:
+            raise _fail(f"{where}.{sorted(extra)[0]}", "unknown key (expected name, run, quantity, at, how)")
+        if r.get("run") not in kinds:
+            raise _fail(f"{where}.run", f"{r.get('run')!r} is not a run kind of the bases ({', '.join(sorted(kinds))})")
+        if "at" in r:
+            at = r["at"]
+            if not (isinstance(at, dict) and set(at) == {"qoi", "value"}
+                    and isinstance(at["value"], (int, float, str))):
+                raise _fail(f"{where}.at", "must be { qoi = \"...\", value = a number or a base param's name }")
+            if isinstance(at["value"], str) and any(at["value"] not in p for p in params.values()):
+                raise _fail(f"{where}.at.value", f"'{at['value']}' is not a param of every [[base]]")
+            reports.append(Report(str(r["name"]), r["run"], str(r["quantity"]), "at", str(at["qoi"]), at["value"]))
+        elif r.get("how") in ("max", "last"):
+            reports.append(Report(str(r["name"]), r["run"], str(r["quantity"]), r["how"]))
+        else:
+            raise _fail(where, "give at = { qoi, value } or how = \"max\" / \"last\"")
+    add = data.get("add", {})
+    for kind, table in add.items():
+        if kind not in kinds or not isinstance(table, dict) or set(table) - {"qoi"}:
+            raise _fail(f"spec.add.{kind}", f"must be a run kind ({', '.join(sorted(kinds))}) with qoi = [...]")
+    fid = data.get("fidelity", {})
+    if fid and (len(fid) != 1 or not isinstance(next(iter(fid.values())), dict)):
+        raise _fail("spec.fidelity", "at most one [fidelity.<name>] table")
+    return Spec(study["name"], str(study.get("fidelity", next(iter(fid), "fast"))), str(study.get("description", "")),
+                path, bases, params, designs, reports, add, fid)
+
+
+def design_id(values: dict[str, float]) -> str:
+    """e.g. wc8_wf10p75 for {wc_mm: 8, wf_mm: 10.75}: an identifier (scene names allow - and _)."""
+    return "_".join(f"{k.removesuffix('_mm')}{v:g}".replace(".", "p").replace("-", "m") for k, v in values.items())
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(v)
+
+
+def write_scenes(spec: Spec, out: Path) -> dict[tuple[str, str, str], Path]:
+    """One scene file per base, run kind and design; every one checked before anything runs."""
+    from fem.scene import load_scene
+
+    folder = out / "scenes"
+    folder.mkdir(parents=True, exist_ok=True)
+    files = {}
+    for label, scenes in spec.bases.items():
+        for kind, base in scenes.items():
+            for values in spec.designs:
+                did = design_id(values)
+                lines = ["# generated by studies.sweep from " + str(spec.path), "[scene]",
+                         f"extends = {json.dumps(str(base))}", f'name = "{spec.name}_{label}_{kind}_{did}"']
+                qois = spec.add.get(kind, {}).get("qoi", [])
+                if qois:
+                    lines.append('append = ["qoi"]')
+                lines += ["", "[geometry]", *(f"{k} = {v!r}" for k, v in values.items())]
+                for q in qois:
+                    lines += ["", "[[qoi]]", *(f"{k} = {_toml_value(v)}" for k, v in q.items())]
+                for name, table in spec.fidelity_table.items():
+                    lines += ["", f"[fidelity.{name}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
+                path = folder / f"{label}_{kind}_{did}.toml"
+                path.write_text("\n".join(lines) + "\n")
+                try:
+                    scene = load_scene(path)
+                except SceneError as exc:
+                    raise SceneError(f"spec design {did} of base {label} ({kind}): {exc}") from None
+                scene.fidelity(spec.fidelity)
+                files[(label, kind, did)] = path
+    return files
+
+
+def report_value(rep: Report, steps: list[dict[str, Any]], params: dict[str, float] | None = None) -> float | None:
+    if not steps:
+        return None
+    if rep.how == "last":
+        return float(steps[-1][rep.quantity])
+    if rep.how == "max":
+        return float(max(s[rep.quantity] for s in steps))
+    x = np.array([s[rep.at_qoi] for s in steps], dtype=float)
+    y = np.array([s[rep.quantity] for s in steps], dtype=float)
+    level = (params or {})[rep.at_value] if isinstance(rep.at_value, str) else rep.at_value
+    above = np.flatnonzero(x >= level)
+    if above.size == 0 or above[0] == 0:
+        return None
+    i = int(above[0])
+    return float(np.interp(level, x[i - 1: i + 1], y[i - 1: i + 1]))
+
+
+def run_sweep(spec: Spec, out: Path, workers: int = 2) -> dict[str, Any]:
+    files = write_scenes(spec, out)
+    jobs = [(path, out / "runs" / path.stem, spec.fidelity) for path in files.values()]
+    print(f"{spec.name}: {len(spec.designs)} designs x {len(spec.bases)} bases x {len(spec.kinds)} run kinds = "
+          f"{len(jobs)} runs at {spec.fidelity}, {workers} at a time", flush=True)
+    records = dict(zip(files, run_many(jobs, workers=workers, fields=False)))
+    rows = []
+    for label in spec.bases:
+        for values in spec.designs:
+            did = design_id(values)
+            row: dict[str, Any] = {"base": label, "design": did, **values, "runs": {}}
+            for kind in spec.bases[label]:
+                rec = records[(label, kind, did)]
+                row["runs"][kind] = {"status": rec.get("status", rec.get("error")), "message": rec.get("message", ""),
+                                     "wall_s": rec["wall_s"], "dofs": rec.get("dofs"),
+                                     "newton_iterations": rec.get("newton_iterations"),
+                                     "scene": str(files[(label, kind, did)])}
+            for rep in spec.reports:
+                rec = records[(label, rep.run, did)]
+                ok = rec.get("status") in ("completed", "stopped", "incomplete")
+                row[rep.name] = report_value(rep, rec.get("history", []), spec.params[label]) if ok else None
+            rows.append(row)
+    summary = {"study": spec.name, "description": spec.description, "fidelity": spec.fidelity,
+               "spec": str(spec.path), "designs": rows,
+               "wall_s_total": sum(r["wall_s"] for r in records.values()),
+               "runs": len(jobs)}
+    (out / "sweep.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m studies.sweep", description=__doc__.splitlines()[0])
+    ap.add_argument("spec", type=Path)
+    ap.add_argument("--workers", type=int, default=2, help="scenes run at once, one MPI rank each")
+    ap.add_argument("--out", type=Path, default=None, help="default results/<study name>")
+    args = ap.parse_args(argv)
+    try:
+        spec = load_spec(args.spec)
+        summary = run_sweep(spec, args.out or Path("results") / spec.name, args.workers)
+    except SceneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: v for k, v in summary.items() if k != "designs"}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
