@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design lint clean
 
 setup: .venv/.setup-done
 
@@ -68,6 +68,11 @@ validation: setup
 # for the three Yeoh silicones, reduced-vs-full, volume control, leg contact.
 cuff: setup
 	$(PYTHON) -m studies.cuff --np $(NP)
+
+# The fiber-wall placement sweep (studies/specs/fiber_wall.toml; 84 fast runs, NP at a time):
+# results/design/summary.json, front.png, analytic_vs_fem.png; docs/design.md.
+design: setup
+	$(PYTHON) -m studies.design --workers $(NP)
 
 # Every shipped case unchanged at its cheapest fidelity, one key number each: results/cases/.
 cases: setup

@@ -43,6 +43,7 @@ import argparse
 import itertools
 import json
 import math
+import shutil
 import sys
 import tomllib
 from dataclasses import dataclass, field
@@ -205,8 +206,21 @@ def write_scenes(spec: Spec, out: Path) -> dict[tuple[str, str, str], Path]:
     from fem.scene import load_scene
 
     folder = out / "scenes"
+    made = [p for p in (out, folder) if not p.exists()]
     folder.mkdir(parents=True, exist_ok=True)
-    files = {}
+    files: dict[tuple[str, str, str], Path] = {}
+    try:
+        _write_scenes(spec, folder, files, load_scene)
+    except SceneError:  # a refused spec leaves nothing behind
+        for path in files.values():
+            path.unlink(missing_ok=True)
+        for path in reversed(made):
+            shutil.rmtree(path, ignore_errors=True)
+        raise
+    return files
+
+
+def _write_scenes(spec: Spec, folder: Path, files: dict, load_scene) -> None:
     for label, scenes in spec.bases.items():
         for kind, base in scenes.items():
             for values in spec.designs:
@@ -223,13 +237,11 @@ def write_scenes(spec: Spec, out: Path) -> dict[tuple[str, str, str], Path]:
                     lines += ["", f"[fidelity.{name}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
                 path = folder / f"{label}_{kind}_{did}.toml"
                 path.write_text("\n".join(lines) + "\n")
+                files[(label, kind, did)] = path
                 try:
-                    scene = load_scene(path)
+                    load_scene(path).fidelity(spec.fidelity)
                 except SceneError as exc:
                     raise SceneError(f"spec design {did} of base {label} ({kind}): {exc}") from None
-                scene.fidelity(spec.fidelity)
-                files[(label, kind, did)] = path
-    return files
 
 
 def report_value(rep: Report, steps: list[dict[str, Any]], params: dict[str, float] | None = None) -> float | None:

@@ -1,0 +1,221 @@
+"""``make design``: the fiber-wall placement as a design variable (docs/design.md).
+
+Runs the sweep of ``studies/specs/fiber_wall.toml`` (``studies.sweep``: wf from the smallest to
+the largest placement the layers allow, channels wc = 8 and 6 mm, three silicones; free bending
+and block force per design), then for each design:
+
+    p90, p180 (kPa)          free run, where the tip angle reaches 90 / 180 deg
+    V90, V180 (mL)           the cavity's volume there (the cavity_volume QoI, whole actuator)
+    air180 (mL at 1 atm)     the air the actuator takes from atmosphere to reach 180 deg,
+                             isothermal ideal gas: (1 + p180 / p_atm) V180 - V0
+    strain180 (-)            the largest principal nominal strain of the silicone at 180 deg
+    F_ref, F180 (N)          block force at the silicone's reference pressure, and at the
+                             design's own p180 if the block run reaches it
+    Sun / Polygerinos        the beam models' p90, p180 and block force for the same scene files
+
+and the design answers: per silicone, the designs no other design beats in both block force and
+air (the Pareto front of F180 against air180), the placement with the most force per mL of air,
+and the placements where the Sun model's p180 stays within 10 % of the FEM's.  Lateral buckling
+is not predicted yet (the half model cannot buckle sideways; the extremes issue), so the
+force-per-air choice carries no buckling constraint, as the summary says.
+
+Writes ``results/design/summary.json``, ``summary.md``, ``front.png``, ``analytic_vs_fem.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .sweep import load_spec, run_sweep
+
+SPEC = Path(__file__).with_name("specs") / "fiber_wall.toml"
+P_ATM_KPA = 101.325
+VALID_REL = 0.10  # the analytic model "holds" where its p180 is within 10 % of the FEM's
+
+
+def _history(run: dict[str, Any], out: Path) -> list[dict[str, Any]]:
+    folder = out / "runs" / Path(run["scene"]).stem
+    for f in (folder, folder.with_name(folder.name + ".incomplete")):
+        if (f / "history.json").exists():
+            return json.loads((f / "history.json").read_text())["steps"]
+    return []
+
+
+def _interp(steps: list[dict[str, Any]], x_key: str, x: float, y_key: str) -> float | None:
+    """y at the first step where x_key reaches x (linear between steps), None if never."""
+    xs = np.array([s[x_key] for s in steps], dtype=float)
+    above = np.flatnonzero(xs >= x)
+    if above.size == 0 or above[0] == 0:
+        return None
+    i = int(above[0])
+    return float(np.interp(x, xs[i - 1: i + 1], [steps[i - 1][y_key], steps[i][y_key]]))
+
+
+def analytic(scene: Path) -> dict[str, float | None]:
+    from analytic.design import BendingDesign
+    from analytic.models import polygerinos, silicone_of, sun
+
+    design, mat = BendingDesign.from_scene(scene)
+    law = silicone_of(mat)
+    out: dict[str, float | None] = {}
+    for name, model in (("sun", sun(design, law)), ("polygerinos", polygerinos(design, law))):
+        for angle in (90, 180):
+            p = model.p_at_angle_kPa(float(angle))
+            out[f"{name}_p{angle}_kPa"] = p if p is not None and math.isfinite(p) else None
+    return out
+
+
+def evaluate(summary: dict[str, Any], out: Path) -> list[dict[str, Any]]:
+    """The per-design numbers above, from the sweep summary and the runs' histories."""
+    rows = []
+    for d in summary["designs"]:
+        free = _history(d["runs"]["free"], out)
+        block = _history(d["runs"]["block"], out)
+        row = {k: d[k] for k in ("base", "design", "wc_mm", "wf_mm")}
+        row.update({k: d.get(k) for k in ("p90_kPa", "p180_kPa", "F_ref_N", "F_max_N", "strain_max_180")})
+        row["status_free"], row["status_block"] = d["runs"]["free"]["status"], d["runs"]["block"]["status"]
+        V0 = free[0]["cavity_volume_mm3"] if free else None  # first converged step: at a few kPa
+        row["V90_mL"] = None if d.get("V90_mm3") is None else d["V90_mm3"] / 1e3
+        row["V180_mL"] = None if d.get("V180_mm3") is None else d["V180_mm3"] / 1e3
+        if row["p180_kPa"] is not None and row["V180_mL"] is not None and V0 is not None:
+            row["air180_mL"] = (1.0 + row["p180_kPa"] / P_ATM_KPA) * row["V180_mL"] - V0 / 1e3
+        else:
+            row["air180_mL"] = None
+        row["F180_N"] = _interp(block, "pressure_kPa", row["p180_kPa"], "block_force_N") \
+            if block and row["p180_kPa"] is not None else None
+        row["force_per_air_N_per_mL"] = row["F180_N"] / row["air180_mL"] \
+            if row["F180_N"] is not None and row["air180_mL"] else None
+        row.update(analytic(Path(d["runs"]["free"]["scene"])))
+        if row["p180_kPa"] and row.get("sun_p180_kPa"):
+            row["sun_vs_fem_p180_rel"] = row["sun_p180_kPa"] / row["p180_kPa"] - 1.0
+        rows.append(row)
+    return rows
+
+
+def pareto(rows: list[dict[str, Any]]) -> list[str]:
+    """Designs not dominated in (more F180, less air180)."""
+    ok = [r for r in rows if r["F180_N"] is not None and r["air180_mL"] is not None]
+    front = [r for r in ok if not any(o["F180_N"] >= r["F180_N"] and o["air180_mL"] <= r["air180_mL"]
+                                      and (o["F180_N"], o["air180_mL"]) != (r["F180_N"], r["air180_mL"]) for o in ok)]
+    return [r["design"] for r in sorted(front, key=lambda r: r["air180_mL"])]
+
+
+def answers(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for base in sorted({r["base"] for r in rows}):
+        mine = [r for r in rows if r["base"] == base]
+        scored = [r for r in mine if r["force_per_air_N_per_mL"] is not None]
+        best = max(scored, key=lambda r: r["force_per_air_N_per_mL"]) if scored else None
+        valid = {}
+        for wc in sorted({r["wc_mm"] for r in mine}):
+            within = [r["wf_mm"] for r in mine if r["wc_mm"] == wc and r.get("sun_vs_fem_p180_rel") is not None
+                      and abs(r["sun_vs_fem_p180_rel"]) <= VALID_REL]
+            compared = [r["wf_mm"] for r in mine if r["wc_mm"] == wc and r.get("sun_vs_fem_p180_rel") is not None]
+            valid[f"wc{wc:g}"] = {"wf_mm_within_10pct": within, "wf_mm_compared": compared}
+        out[base] = {"pareto_front": pareto(mine),
+                     "best_force_per_air": None if best is None else
+                     {"design": best["design"], "N_per_mL": best["force_per_air_N_per_mL"], "F180_N": best["F180_N"],
+                      "air180_mL": best["air180_mL"], "buckling_constraint": "not applied: lateral buckling is not "
+                                                                            "predicted yet (the extremes issue)"},
+                     "sun_within_10pct_of_fem": valid}
+    return out
+
+
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    for ax in fig.axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def figures(rows: list[dict[str, Any]], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    bases = sorted({r["base"] for r in rows})
+    fig, axes = plt.subplots(1, len(bases), figsize=(5 * len(bases), 4.2), squeeze=False)
+    for ax, base in zip(axes[0], bases):
+        for wc, marker in ((8.0, "o"), (6.0, "s")):
+            pts = [r for r in rows if r["base"] == base and r["wc_mm"] == wc and r["F180_N"] is not None
+                   and r["air180_mL"] is not None]
+            sc = ax.scatter([r["air180_mL"] for r in pts], [r["F180_N"] for r in pts], c=[r["wf_mm"] for r in pts],
+                            marker=marker, cmap="viridis", label=f"wc = {wc:g} mm")
+            for r in pts:
+                ax.annotate(f"{r['wf_mm']:g}", (r["air180_mL"], r["F180_N"]), fontsize=7)
+        front = [r for r in rows if r["base"] == base and r["design"] in pareto([x for x in rows if x["base"] == base])]
+        front.sort(key=lambda r: r["air180_mL"])
+        ax.plot([r["air180_mL"] for r in front], [r["F180_N"] for r in front], "k--", lw=1, label="Pareto front")
+        ax.set_xlabel("air to reach 180 deg [mL at 1 atm]")
+        ax.set_ylabel("block force at p180 [N]")
+        ax.set_title(base)
+        ax.legend(fontsize=7)
+        if pts:
+            fig.colorbar(sc, ax=ax, label="wf [mm]")
+    _save(fig, out / "front.png")
+    fig, axes = plt.subplots(1, len(bases), figsize=(5 * len(bases), 4.2), squeeze=False)
+    for ax, base in zip(axes[0], bases):
+        for wc, style in ((8.0, "-"), (6.0, "--")):
+            mine = sorted((r for r in rows if r["base"] == base and r["wc_mm"] == wc), key=lambda r: r["wf_mm"])
+            for key, colour, label in (("p180_kPa", "k", "FEM"), ("sun_p180_kPa", "C0", "Sun 2022"),
+                                       ("polygerinos_p180_kPa", "C1", "Polygerinos 2015")):
+                pts = [(r["wf_mm"], r[key]) for r in mine if r.get(key) is not None]
+                if pts:
+                    ax.plot(*zip(*pts), style, color=colour, marker=".", label=f"{label}, wc = {wc:g} mm")
+        ax.set_xlabel("fiber wall wf [mm]")
+        ax.set_ylabel("p180 [kPa]")
+        ax.set_title(base)
+        ax.legend(fontsize=6)
+    _save(fig, out / "analytic_vs_fem.png")
+
+
+def summary_md(rows: list[dict[str, Any]], ans: dict[str, Any], sweep: dict[str, Any]) -> str:
+    def f(v: Any, nd: int = 1) -> str:
+        return "-" if v is None else f"{v:.{nd}f}"
+
+    md = [f"# Fiber-wall design sweep ({sweep['fidelity']}; {sweep['runs']} runs, "
+          f"{sweep['wall_s_total'] / 3600:.2f} h of run time)", "",
+          "| silicone | wc | wf | p90 | p180 | V180 mL | air180 mL | strain180 | F_ref N | F180 N | N/mL | "
+          "Sun p180 | Sun vs FEM |", "| --- " * 13 + "|"]
+    for r in rows:
+        rel = r.get("sun_vs_fem_p180_rel")
+        md.append(f"| {r['base']} | {r['wc_mm']:g} | {r['wf_mm']:g} | {f(r['p90_kPa'])} | {f(r['p180_kPa'])} | "
+                  f"{f(r['V180_mL'], 2)} | {f(r['air180_mL'], 2)} | {f(r['strain_max_180'], 3)} | "
+                  f"{f(r['F_ref_N'], 3)} | {f(r['F180_N'], 3)} | {f(r['force_per_air_N_per_mL'], 3)} | "
+                  f"{f(r.get('sun_p180_kPa'))} | "
+                  f"{'-' if rel is None else f'{100 * rel:+.1f} %'} |")
+    md += ["", "## Answers", "", "```json", json.dumps(ans, indent=1), "```"]
+    return "\n".join(md) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m studies.design", description=__doc__.splitlines()[0])
+    ap.add_argument("--spec", type=Path, default=SPEC)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("results/design"))
+    args = ap.parse_args(argv)
+    spec = load_spec(args.spec)
+    sweep = run_sweep(spec, args.out, args.workers)
+    rows = evaluate(sweep, args.out)
+    ans = answers(rows)
+    (args.out / "summary.json").write_text(json.dumps({"sweep": {k: v for k, v in sweep.items() if k != "designs"},
+                                                       "designs": rows, "answers": ans}, indent=1))
+    (args.out / "summary.md").write_text(summary_md(rows, ans, sweep))
+    figures(rows, args.out)
+    print((args.out / "summary.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,106 @@
+"""studies.sweep: a study spec over scenes.  A two-point sweep at a coarse fidelity, and bad
+specs refused with one line naming the field before anything runs."""
+
+import json
+
+import pytest
+
+from conftest import ROOT
+
+FREE = ROOT / "cases" / "bending" / "8-10-16_dragon_skin_10_free.toml"
+SPEC = f'''
+[study]
+name = "two_point"
+fidelity = "coarse"
+
+[[base]]
+label = "dragon_skin_10"
+scenes = {{ free = "{FREE}" }}
+
+[[sweep]]
+wf_mm = [10.0, 12.0]
+
+[[report]]
+name = "p90_kPa"
+run = "free"
+quantity = "pressure_kPa"
+at = {{ qoi = "tip_angle_deg", value = 90.0 }}
+
+[[report]]
+name = "V90_mm3"
+run = "free"
+quantity = "cavity_volume_mm3"
+at = {{ qoi = "tip_angle_deg", value = 90.0 }}
+
+[add.free]
+qoi = [{{ name = "strain_max", kind = "max_principal_strain", regions = ["inner", "outer", "scl"] }}]
+
+[fidelity.coarse]
+mesh_size_mm = 8.0
+degree = 2
+quadrature_degree = 2
+geometry_order = 1
+dt_initial = 0.02
+dt_max = 0.1
+'''
+
+
+@pytest.mark.slow
+def test_two_point_sweep_at_coarse_fidelity(tmp_path):
+    """wf = 10 and 12 mm around the 8 mm channel, Dragon Skin 10, to 90 deg at an 8 mm mesh: the
+    larger fiber wall bends at a lower pressure (as 8-14-16 does against 8-10-16, in the
+    experiment and in the fast runs) with a larger cavity, and the summary holds both designs,
+    their runs and their reports."""
+    from studies.sweep import load_spec, run_sweep
+
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(SPEC.replace("[[report]]", "[[report]]", 1)
+                         + '\n[[report]]\nname = "strain90"\nrun = "free"\nquantity = "strain_max"\n'
+                           'at = { qoi = "tip_angle_deg", value = 90.0 }\n')
+    text = spec_path.read_text()
+    # stop at 95 deg: the test needs the 90 deg state only
+    base = tmp_path / "stop95.toml"
+    base.write_text(f'[scene]\nextends = "{FREE}"\nname = "stop95"\n[[stop]]\nqoi = "tip_angle_deg"\nabove = 95.0\n')
+    spec_path.write_text(text.replace(str(FREE), str(base)))
+    spec = load_spec(spec_path)
+    summary = run_sweep(spec, tmp_path / "out", workers=2)
+    saved = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert saved["runs"] == 2 and len(saved["designs"]) == 2
+    small, large = sorted(saved["designs"], key=lambda d: d["wf_mm"])
+    for d in (small, large):
+        assert d["runs"]["free"]["status"] == "stopped", d["runs"]["free"]["message"]
+        assert d["p90_kPa"] > 0 and d["V90_mm3"] > 0 and 0 < d["strain90"] < 2
+    assert large["p90_kPa"] < small["p90_kPa"]
+    assert large["V90_mm3"] > small["V90_mm3"]
+    assert summary["wall_s_total"] > 0
+
+
+BAD = {
+    "unknown_section": ("\n[plots]\nx = 1\n", "spec.plots: unknown section"),
+    "bad_range": ("", "spec.sweep[0].wf_mm.steps"),
+    "bad_run": ("", "spec.report[0].run: 'bent'"),
+    "geometry_refuses": ("", "spec design wf8p5 of base dragon_skin_10 (free): scene.geometry.fiber_layer_mm = 0.5 "
+                             "does not fit between the channel and the fiber wall"),
+    "unknown_param": ("", "spec.report[0].at.value: 'p_op_kPa'"),
+}
+
+
+@pytest.mark.parametrize("case", BAD)
+def test_bad_spec_is_one_line(case, tmp_path, capsys):
+    from studies.sweep import main
+
+    text = SPEC + BAD[case][0]
+    if case == "bad_range":
+        text = text.replace("wf_mm = [10.0, 12.0]", "wf_mm = { from = 10.0, to = 12.0, steps = 1 }")
+    if case == "bad_run":
+        text = text.replace('run = "free"', 'run = "bent"', 1)
+    if case == "geometry_refuses":
+        text = text.replace("wf_mm = [10.0, 12.0]", "wf_mm = [10.0, 8.5]")
+    if case == "unknown_param":
+        text = text.replace("value = 90.0 }", 'value = "p_op_kPa" }', 1)
+    spec = tmp_path / "spec.toml"
+    spec.write_text(text)
+    assert main([str(spec), "--out", str(tmp_path / "out")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and BAD[case][1] in lines[0], lines
+    assert not (tmp_path / "out").exists()
