@@ -41,7 +41,9 @@ FILES = {
                           "scene.scene.author: unknown key"),
     "bad_time_unit": (tube(lambda t: t.replace('fidelity = "fast"', 'fidelity = "fast"\ntime_unit = "h"', 1)), [],
                       "scene.scene.time_unit"),
-    "no_load": (tube(lambda t: t.replace("[[pressure]]", "[[nothing]]")), [], "scene.nothing"),
+    "no_load": (tube(lambda t: t.replace('[[pressure]]\nsurfaces = ["inner"]\nunit = "kPa"\n'
+                                         'path = [[0.0, 0.0], [1.0, 45.0]]\n', "")), [],
+                "scene.pressure: the scene has no load"),
     "unknown_fidelity": (tube(lambda t: t), ["--fidelity", "ultra"], "--fidelity ultra"),
     "bad_append": (child(TUBE, "", head='append = ["materials"]'), [], "scene.scene.append"),
 }
