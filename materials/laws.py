@@ -21,14 +21,17 @@ import ufl
 from .errors import MaterialError
 
 
-def _check_range(law: str, name: str, value: float, lo: float | None, hi: float | None, unit: str) -> None:
-    """Reject a parameter outside [lo, hi] with a one-line message naming it."""
+def _check_range(law: str, name: str, value: float, lo: float | None, hi: float | None, unit: str,
+                 key: str | None = None) -> None:
+    """Reject a parameter outside [lo, hi] with a one-line message naming it; ``key`` is the
+    material table's field that holds it (default: ``name``; "" when no single field does)."""
+    key = name if key is None else key
     if not math.isfinite(value):
-        raise MaterialError(f"{law}.{name} = {value} is not a finite number ({unit})")
+        raise MaterialError(f"{law}.{name} = {value} is not a finite number ({unit})", key=key)
     if lo is not None and value < lo:
-        raise MaterialError(f"{law}.{name} = {value} {unit} is below its minimum {lo} {unit}")
+        raise MaterialError(f"{law}.{name} = {value} {unit} is below its minimum {lo} {unit}", key=key)
     if hi is not None and value > hi:
-        raise MaterialError(f"{law}.{name} = {value} {unit} is above its maximum {hi} {unit}")
+        raise MaterialError(f"{law}.{name} = {value} {unit} is above its maximum {hi} {unit}", key=key)
 
 
 # --------------------------------------------------------------------------------------
@@ -69,10 +72,10 @@ class Yeoh:
 
     def __post_init__(self) -> None:
         if len(self.C_MPa) < 1 or len(self.C_MPa) > 6:
-            raise MaterialError(f"yeoh.C_MPa must have 1 to 6 coefficients, got {len(self.C_MPa)}")
+            raise MaterialError(f"yeoh.C_MPa must have 1 to 6 coefficients, got {len(self.C_MPa)}", key="C_MPa")
         for i, c in enumerate(self.C_MPa, start=1):
-            _check_range("yeoh", f"C{i}", c, -1e4, 1e4, "MPa")
-        _check_range("yeoh", "C1", self.C_MPa[0], 1e-9, None, "MPa")
+            _check_range("yeoh", f"C{i}", c, -1e4, 1e4, "MPa", key="C_MPa")
+        _check_range("yeoh", "C1", self.C_MPa[0], 1e-9, None, "MPa", key="C_MPa")
 
     @property
     def mu0(self) -> float:
@@ -195,7 +198,7 @@ class Volumetric:
     kappa_MPa: float
 
     def __post_init__(self) -> None:
-        _check_range("volumetric", "kappa_MPa", self.kappa_MPa, 1e-9, 1e7, "MPa")
+        _check_range("volumetric", "kappa_MPa", self.kappa_MPa, 1e-9, 1e7, "MPa", key="")
 
     def psi_vol(self, J):
         return 0.25 * self.kappa_MPa * (J ** 2 - 1 - 2 * ufl.ln(J))
@@ -230,7 +233,7 @@ class Fiber:
     tension_only: bool = True
 
     def __post_init__(self) -> None:
-        _check_range("fiber", "E_MPa", self.E_MPa, 0.0, 1e6, "MPa")
+        _check_range("fiber", "E_MPa", self.E_MPa, 0.0, 1e6, "MPa", key="fibers")
 
     def psi(self, I4, slack=None):
         # Active from I4 = 1 on (not just above it): at the reference state the tangent then

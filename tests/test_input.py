@@ -70,7 +70,8 @@ GEOMETRY = {
     "actuator_cap_zero": (child(ACTUATOR, "[geometry]\ncap_mm = 0.0\n"), [], "geometry.cap_mm = 0.0 must be positive"),
 }
 MATERIALS = {
-    "negative_modulus": (tube(lambda t: t.replace("mu_MPa = 0.1", "mu_MPa = -0.1")), [], "mu_MPa = -0.1"),
+    "negative_modulus": (tube(lambda t: t.replace("mu_MPa = 0.1", "mu_MPa = -0.1")), [],
+                         "scene.materials.wall.mu_MPa: neo_hookean.mu_MPa = -0.1 MPa is below its minimum"),
     "unknown_preset": (tube(lambda t: t.replace(MAT, 'preset = "unobtainium"')), [],
                        "unknown material preset 'unobtainium'"),
     "unknown_law": (tube(lambda t: t.replace('law = "neo_hookean"', 'law = "mooney"')), [],
