@@ -250,7 +250,8 @@ class ResultFolder:
         from .view import render_png, write_final_state, write_paraview_script
 
         self._update()
-        if write_final_state(self.path, self.u_out, self.region_out, self.comm) is None:
+        # the solution space itself (P2 on straight cells too): quadratic cells render curved
+        if write_final_state(self.path, self.mech.u, self.region_out, self.comm) is None:
             return ""
         if self.comm.rank == 0:
             write_paraview_script(self.path)

@@ -1,6 +1,7 @@
 """ParaView view of a spa-fem result folder (copied into each one as ``view.py``; mm, |u| in mm).
 
-    xvfb-run -a pvpython view.py            writes view.png beside this file (no display needed)
+    xvfb-run -a pvpython view.py            writes view.png beside this file (no display needed;
+                                            if VTK aborts opening the display, run it again)
     xvfb-run -a pvpython view.py --series   the same from fields.xdmf at its last time: view_series.png
     paraview --script=view.py               opens the view in the GUI
 

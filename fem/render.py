@@ -37,7 +37,7 @@ def render(vtu: str, png: str, title: str = "", mirror: list[str] | None = None)
                                               manifold_edges=False), color="grey", line_width=1, opacity=0.6)
         warped = part.warp_by_vector("displacement_mm").extract_surface(nonlinear_subdivision=3)
         pl.add_mesh(warped, scalars="u_magnitude_mm", cmap="viridis", clim=(lo, hi or 1.0), show_scalar_bar=i == 0,
-                    scalar_bar_args={"title": "|u| [mm]"})
+                    scalar_bar_args={"title": "displacement magnitude [mm]"})
     pl.add_text(title, font_size=10)
     pl.show_axes()
     pl.camera_position = "iso"

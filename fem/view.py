@@ -25,12 +25,13 @@ from mpi4py import MPI
 VTU = "final_state.vtu"
 
 
-def write_final_state(path: Path, u_out, region, comm: MPI.Comm) -> Path | None:
-    """final_state.vtu of the output-space displacement ``u_out`` (gathered on rank 0)."""
+def write_final_state(path: Path, u, region, comm: MPI.Comm) -> Path | None:
+    """final_state.vtu of the displacement ``u`` in its own space (gathered on rank 0): a P2
+    field gives VTK quadratic tetrahedra even on a straight-sided mesh."""
     from dolfinx import plot
 
-    topo, _, x = plot.create_vtk_mesh(u_out.function_space)
-    disp = u_out.x.array.reshape(-1, 3)
+    topo, _, x = plot.create_vtk_mesh(u.function_space)
+    disp = u.x.array.reshape(-1, 3)[: len(x)]
     n_cells = len(topo) // (int(topo[0]) + 1)
     cell_region = region.x.array[:n_cells] if region.x.array.size >= n_cells else np.zeros(n_cells)
     gathered = comm.gather((topo, x, disp, cell_region), root=0)
@@ -48,8 +49,12 @@ def write_final_state(path: Path, u_out, region, comm: MPI.Comm) -> Path | None:
         regions.append(reg_r)
         offset += len(x_r)
     kind = {4: "tetra", 10: "tetra10"}[npe]
-    u_all = np.concatenate(ulist)
-    m = meshio.Mesh(np.concatenate(points), [(kind, np.concatenate(cells))],
+    # nodes on a partition boundary come from every rank that has them: merge them, so the
+    # body is one connected mesh (no seams in the outline)
+    pts = np.concatenate(points)
+    _, first, inverse = np.unique(np.round(pts, 9), axis=0, return_index=True, return_inverse=True)
+    u_all = np.concatenate(ulist)[first]
+    m = meshio.Mesh(pts[first], [(kind, inverse.reshape(-1)[np.concatenate(cells)])],
                     point_data={"displacement_mm": u_all, "u_magnitude_mm": np.linalg.norm(u_all, axis=1)},
                     cell_data={"region": [np.concatenate(regions).astype(np.int32)]})
     vtu = path / VTU

@@ -66,8 +66,15 @@ def test_paraview_script_renders_the_vtu_and_the_series_alike(tube_result):
     from PIL import Image
 
     for args in ([], ["--series"]):
-        proc = subprocess.run(["xvfb-run", "-a", "pvpython", "view.py", *args], cwd=tube_result,
-                              capture_output=True, text=True, timeout=300)
+        for _ in range(3):
+            proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", "pvpython", "view.py", *args],
+                                  cwd=tube_result, capture_output=True, text=True, timeout=300)
+            # Under load, VTK here sometimes fails to open the fresh Xvfb display (measured: 2-3 in
+            # 8 runs while two FEM runs compete for the cores).  That abort, and only that one, is
+            # retried: it is the X server's, not the script's.
+            if proc.returncode == 0 or "CreateAWindow" not in proc.stderr + proc.stdout and \
+                    "bad X server connection" not in proc.stderr + proc.stdout:
+                break
         assert proc.returncode == 0, proc.stderr[-2000:]
     a = np.asarray(Image.open(tube_result / "view.png").convert("RGB"), dtype=float)
     b = np.asarray(Image.open(tube_result / "view_series.png").convert("RGB"), dtype=float)
@@ -75,3 +82,21 @@ def test_paraview_script_renders_the_vtu_and_the_series_alike(tube_result):
     assert np.abs(a - b).mean() / 255 < 0.01
     background = a[5, 5]
     assert (np.abs(a - background).sum(axis=2) > 30).mean() > 0.1
+
+
+@pytest.mark.mpi
+def test_two_ranks_write_one_connected_final_state(tube_result, tmp_path):
+    """Nodes on the partition boundary are merged: the 2-rank final_state.vtu has exactly the
+    1-rank node count and the same displacement field."""
+    import meshio
+
+    from conftest import cli
+
+    proc = cli("run", "cases/tube_neohooke.toml", "--out", str(tmp_path / "r2"), "--quiet", ranks=2)
+    assert proc.returncode == 0, proc.stderr
+    one, two = meshio.read(tube_result / "final_state.vtu"), meshio.read(tmp_path / "r2" / "final_state.vtu")
+    assert two.points.shape == one.points.shape
+    order1, order2 = np.lexsort(np.round(one.points, 6).T), np.lexsort(np.round(two.points, 6).T)
+    np.testing.assert_allclose(two.points[order2], one.points[order1], atol=1e-12)
+    np.testing.assert_allclose(two.point_data["displacement_mm"][order2], one.point_data["displacement_mm"][order1],
+                               rtol=1e-6, atol=1e-9)
