@@ -14,7 +14,9 @@ each family:
 Writes ``results/cases/summary.json`` and ``summary.md`` (key number, status, wall time, DOFs,
 Newton iterations), and with ``--records FILE`` the regression records that
 ``tests/test_cases.py`` holds every case to (``tests/case_records.toml``).  A case that does not
-complete is recorded with its status and message (the A10 cuff cases today, see docs/cuff.md).
+complete is recorded with its status, the head of its message and the key number of its
+converged steps (the A10 cuff cases, the EcoFlex block runs and the sphere past its pressure
+maximum today).
 """
 
 from __future__ import annotations
@@ -84,14 +86,15 @@ def error_rel(steps: list[dict[str, Any]]) -> float | None:
 def records_text(summary: list[dict[str, Any]], commit: str) -> str:
     lines = ["# Regression records of tests/test_cases.py: every shipped case run unchanged at its cheapest",
              "# fidelity (python -m studies.cases --records tests/case_records.toml), one key number each",
-             f"# (studies/cases.py says which).  Measured at commit {commit}, 1 rank per case.  A change that",
-             "# moves a key number by more than rel_tol is a change of the results: rerun and review the diff.", ""]
+             "# (studies/cases.py says which), 1 rank per case.  A change that moves a key number by more than",
+             "# rel_tol is a change of the results: rerun and review the diff.",
+             f"# Runs made at commit {commit}.", ""]
     for r in summary:
         lines += [f'["{r["case"]}"]', f'fidelity = "{r["fidelity"]}"', f'status = "{r["status"]}"',
                   f'quantity = "{r["quantity"]}"', f'how = "{r["how"]}"']
-        if r["key"] is None:  # a known failure is recorded as one: the test holds it to its message
-            lines.append(f"message = {json.dumps(r['message'].split(';')[0])}")
-        else:
+        if r["status"] == "incomplete":  # a known failure is recorded as one: the test holds it to it
+            lines.append(f"message = {json.dumps(r['message'].split(' from ')[0])}")
+        if r["key"] is not None:  # of the converged steps, for an incomplete run too
             lines += [f"value = {r['key']!r}", "rel_tol = 1e-3"]
         lines += [f"newton_iterations = {r['newton_iterations']}", f"dofs = {r['dofs']}", f"wall_s = {r['wall_s']:.1f}"]
         if r.get("error_rel") is not None:
@@ -115,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         quantity, how = key_spec(case)
         steps = rec.get("history", [])
         summary.append({"case": case, "fidelity": fid, "quantity": quantity, "how": how,
-                        "key": key_number(case, steps) if rec.get("status") in ("completed", "stopped") else None,
+                        "key": key_number(case, steps) if rec.get("status") else None,
                         "status": rec.get("status", rec.get("error")), "message": rec.get("message", ""),
                         "wall_s": rec["wall_s"], "dofs": rec.get("dofs"),
                         "newton_iterations": rec.get("newton_iterations"), "error_rel": error_rel(steps)})
@@ -128,10 +131,13 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['newton_iterations']} |")
     (args.out / "summary.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
-    if args.records:
-        from fem.output import project_version
-
-        args.records.write_text(records_text(summary, project_version().get("git_commit", "?")))
+    if args.records:  # the commits the runs were made at (a resumed run keeps its own)
+        commits = set()
+        for _, out, _ in jobs:
+            for f in (out, out.with_name(out.name + ".incomplete")):
+                if (f / "sidecar.json").exists():
+                    commits.add(json.loads((f / "sidecar.json").read_text()).get("project", {}).get("git_commit", "?"))
+        args.records.write_text(records_text(summary, ", ".join(sorted(commits))))
     return 0
 
 

@@ -62,8 +62,9 @@ def test_case_runs_unchanged(case, tmp_path):
     rec = run_case(CASES / f"{case}.toml", tmp_path / "run", fidelity, fields=False)
     assert rec["exit_code"] in (0, 3), rec.get("error")
     assert rec["status"] == record["status"], rec["message"]
-    if "value" not in record:
+    if "message" in record:
         assert rec["message"].startswith(record["message"]), rec["message"]
+    if "value" not in record:
         return
     value = key_number(case, rec["history"])
     assert value == pytest.approx(record["value"], rel=record["rel_tol"]), (record["quantity"], record["how"])
