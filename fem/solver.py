@@ -480,6 +480,23 @@ SLACK_CONTINUATION = (1.0, 0.1, 0.01, 0.0)
 INTERRUPT: dict[str, int] = {"signal": 0}
 
 
+def next_time(t: float, dt: float, span: float, t_end: float, stops: list[float]) -> float:
+    """The end of the next step from t: dt (a fraction of the path) later, but never past the
+    next breakpoint or t_end; a remainder below 1e-9 of the path is taken along."""
+    t_new = min(t + dt * span, t_end)
+    for b in stops:
+        if t < b < t_new - 1e-12 * span:
+            t_new = b
+    return t_end if t_end - t_new < 1e-9 * span else t_new
+
+
+def snap_to_breakpoint(t: float, stops: list[float], span: float) -> float:
+    """A step that ends within 1e-9 of the path of a breakpoint has landed on it: otherwise the
+    next step would be of (near) zero length (measured: dt = 5.55e-17, a wasted solve, the
+    predictor reset) and the predictor would extrapolate across the path's kink."""
+    return next((b for b in stops if abs(b - t) <= 1e-9 * span), t)
+
+
 def ramp(
     solver: NewtonSolver,
     set_load: Callable[[float], None],
@@ -524,12 +541,7 @@ def ramp(
         if signum:
             msg = f"interrupted by signal {signum} after {len(steps)} converged steps; last converged {describe(t)}"
             return RampResult(steps, False, False, msg, t, fails, total_its)
-        t_new = min(t + dt * span, t_end)
-        for b in stops:
-            if t < b < t_new - 1e-12 * span:
-                t_new = b
-        if t_end - t_new < 1e-9 * span:
-            t_new = t_end
+        t_new = next_time(t, dt, span, t_end, stops)
         t0 = time.perf_counter()
         set_load(t_new)
         if t_prev is not None:
@@ -570,10 +582,8 @@ def ramp(
             u_n.copy(u_nm1)
             u.vector.copy(u_n)
             # The load path has a kink at a breakpoint: do not extrapolate across it.
-            t_prev, t = (None if any(abs(t_new - b) <= 1e-12 * span for b in stops) else t), t_new
-            # Landing within rounding short of a breakpoint counts as landing on it: the next
-            # step would otherwise be of zero length (measured: dt = 5.55e-17, a wasted solve).
-            t = next((b for b in stops if 0 < b - t <= 1e-9 * span), t)
+            landed = snap_to_breakpoint(t_new, stops, span)
+            t_prev, t = (None if landed in stops else t), landed
             if res.iterations <= easy_iterations:
                 dt = min(dt * 1.5, dt_max)
             reason = should_stop(values)

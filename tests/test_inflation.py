@@ -133,3 +133,19 @@ def test_max_principal_strain_is_the_inner_hoop_stretch(tmp_path):
         exact = last["inner_radius_mm"] / 10.0
         errors.append(abs(1.0 + last["strain_max"] - exact) / exact)
     assert errors[0] < 6e-3 and errors[1] < errors[0], errors
+
+
+def test_a_step_ending_within_rounding_of_a_kink_lands_on_it():
+    """The accumulated load parameter can fall 5.55e-17 short of a kink of the path: that state
+    counts as on the kink (no zero-length step after it, no extrapolation across it), and the
+    next step goes from the kink by dt; a remainder below 1e-9 of the path is taken along."""
+    from fem.solver import next_time, snap_to_breakpoint
+
+    stops = [0.3, 0.7]
+    t = 0.1 + 0.1 + 0.1  # 0.30000000000000004: past the kink by rounding
+    assert snap_to_breakpoint(0.3 - 5.55e-17, stops, 1.0) == 0.3
+    assert snap_to_breakpoint(t, stops, 1.0) == 0.3
+    assert snap_to_breakpoint(0.3 - 1e-6, stops, 1.0) == 0.3 - 1e-6
+    assert next_time(0.3, 0.1, 1.0, 1.0, stops) == pytest.approx(0.4)
+    assert next_time(0.25, 0.1, 1.0, 1.0, stops) == 0.3
+    assert next_time(0.95, 0.05 - 1e-12, 1.0, 1.0, stops) == 1.0
