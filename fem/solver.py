@@ -154,6 +154,7 @@ class NewtonSolver:
         self._history: list[float] = []  # ||R_k|| of the current solve
         self.reused = 0  # chord iterations (factorization reused), over the solver's life
         self.snes: PETSc.SNES | None = None
+        self._later_checked = False  # MUMPS / multigrid / viewer keys: checked once, after the first solve
         self.reset()
 
     def reset(self) -> None:
@@ -195,7 +196,7 @@ class NewtonSolver:
         if unread:
             raise SceneError(f"scene.solver.petsc / --petsc {unread[0]}: not an option this solver reads "
                              f"(SNES {snes.getType()}, KSP {ksp.getType()}, PC {ksp.getPC().getType()})")
-        self._later_options = [] if getattr(self, "_later_checked", False) else later
+        self._later_options = [] if self._later_checked else later
         self._pending_options = [prefix + k for k in options]
         self.snes = snes
         self.prefix = prefix

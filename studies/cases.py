@@ -31,7 +31,7 @@ import numpy as np
 
 from scenes import load_scene
 
-from .runner import run_many
+from .runner import crossing, curve, run_many
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases"
@@ -69,13 +69,7 @@ def key_number(case: str, steps: list[dict[str, Any]]) -> float | None:
         return float(y[-1])
     if how == "max":
         return float(y.max())
-    angle = np.array([0.0] + [s["tip_angle_deg"] for s in steps])
-    p = np.concatenate([[0.0], y])
-    above = np.flatnonzero(angle >= 180.0)
-    if above.size == 0:
-        return None
-    i = int(above[0])
-    return float(np.interp(180.0, angle[i - 1: i + 1], p[i - 1: i + 1]))
+    return crossing(*curve({"history": steps}, "tip_angle_deg"), 180.0)
 
 
 def error_rel(steps: list[dict[str, Any]]) -> float | None:
@@ -114,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(CASES / f"{c}.toml", args.out / c.replace("/", "__"), cheapest_fidelity(c)) for c in cases]
     print(f"{len(jobs)} cases at their cheapest fidelity, {args.workers} at a time")
     summary = []
-    for case, (_, _, fid), rec in zip(cases, jobs, run_many(jobs, workers=args.workers, fields=False)):
+    recs = run_many(jobs, workers=args.workers, fields=False)
+    for case, (_, _, fid), rec in zip(cases, jobs, recs):
         quantity, how = key_spec(case)
         steps = rec.get("history", [])
         summary.append({"case": case, "fidelity": fid, "quantity": quantity, "how": how,
@@ -132,11 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "summary.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
     if args.records:  # the commits the runs were made at (a resumed run keeps its own)
-        commits = set()
-        for _, out, _ in jobs:
-            for f in (out, out.with_name(out.name + ".incomplete")):
-                if (f / "sidecar.json").exists():
-                    commits.add(json.loads((f / "sidecar.json").read_text()).get("project", {}).get("git_commit", "?"))
+        commits = {rec.get("git_commit", "?") for rec in recs}
         args.records.write_text(records_text(summary, ", ".join(sorted(commits))))
     return 0
 

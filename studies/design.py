@@ -31,53 +31,30 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .sweep import load_spec, run_sweep
+from .sweep import load_spec, run_sweep, value_at
+from .validation import analytic as beam_models
 
 SPEC = Path(__file__).with_name("specs") / "fiber_wall.toml"
 P_ATM_KPA = 101.325
 VALID_REL = 0.10  # the analytic model "holds" where its p180 is within 10 % of the FEM's
 
 
-def _history(run: dict[str, Any], out: Path) -> list[dict[str, Any]]:
-    folder = out / "runs" / Path(run["scene"]).stem
-    for f in (folder, folder.with_name(folder.name + ".incomplete")):
-        if (f / "history.json").exists():
-            return json.loads((f / "history.json").read_text())["steps"]
-    return []
-
-
-def _interp(steps: list[dict[str, Any]], x_key: str, x: float, y_key: str) -> float | None:
-    """y at the first step where x_key reaches x (linear between steps), None if never."""
-    xs = np.array([s[x_key] for s in steps], dtype=float)
-    above = np.flatnonzero(xs >= x)
-    if above.size == 0 or above[0] == 0:
-        return None
-    i = int(above[0])
-    return float(np.interp(x, xs[i - 1: i + 1], [steps[i - 1][y_key], steps[i][y_key]]))
-
-
 def analytic(scene: Path) -> dict[str, float | None]:
-    from analytic.design import BendingDesign
-    from analytic.models import polygerinos, silicone_of, sun
-
-    design, mat = BendingDesign.from_scene(scene)
-    law = silicone_of(mat)
+    """The beam models' p90 and p180 (``studies.validation.analytic``), flat and None where a
+    model does not reach the angle."""
     out: dict[str, float | None] = {}
-    for name, model in (("sun", sun(design, law)), ("polygerinos", polygerinos(design, law))):
-        for angle in (90, 180):
-            p = model.p_at_angle_kPa(float(angle))
-            out[f"{name}_p{angle}_kPa"] = p if p is not None and math.isfinite(p) else None
+    for name, ps in beam_models(scene).items():
+        for key, p in ps.items():
+            out[f"{name}_{key}"] = p if p is not None and math.isfinite(p) else None
     return out
 
 
-def evaluate(summary: dict[str, Any], out: Path) -> list[dict[str, Any]]:
+def evaluate(summary: dict[str, Any], records: dict[tuple[str, str, str], dict]) -> list[dict[str, Any]]:
     """The per-design numbers above, from the sweep summary and the runs' histories."""
     rows = []
     for d in summary["designs"]:
-        free = _history(d["runs"]["free"], out)
-        block = _history(d["runs"]["block"], out)
+        free = records[(d["base"], "free", d["design"])].get("history", [])
+        block = records[(d["base"], "block", d["design"])].get("history", [])
         row = {k: d[k] for k in ("base", "design", "wc_mm", "wf_mm")}
         row.update({k: d.get(k) for k in ("p90_kPa", "p180_kPa", "F_ref_N", "F_max_N", "strain_max_180")})
         row["status_free"], row["status_block"] = d["runs"]["free"]["status"], d["runs"]["block"]["status"]
@@ -88,7 +65,7 @@ def evaluate(summary: dict[str, Any], out: Path) -> list[dict[str, Any]]:
             row["air180_mL"] = (1.0 + row["p180_kPa"] / P_ATM_KPA) * row["V180_mL"] - V0 / 1e3
         else:
             row["air180_mL"] = None
-        row["F180_N"] = _interp(block, "pressure_kPa", row["p180_kPa"], "block_force_N") \
+        row["F180_N"] = value_at(block, "pressure_kPa", row["p180_kPa"], "block_force_N") \
             if block and row["p180_kPa"] is not None else None
         row["force_per_air_N_per_mL"] = row["F180_N"] / row["air180_mL"] \
             if row["F180_N"] is not None and row["air180_mL"] else None
@@ -206,8 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/design"))
     args = ap.parse_args(argv)
     spec = load_spec(args.spec)
-    sweep = run_sweep(spec, args.out, args.workers)
-    rows = evaluate(sweep, args.out)
+    sweep, records = run_sweep(spec, args.out, args.workers)
+    rows = evaluate(sweep, records)
     ans = answers(rows)
     (args.out / "summary.json").write_text(json.dumps({"sweep": {k: v for k, v in sweep.items() if k != "designs"},
                                                        "designs": rows, "answers": ans}, indent=1))

@@ -31,7 +31,8 @@ def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool
     side = json.loads((out / "sidecar.json").read_text())
     rec.update(status=side["status"], message=side["message"], dofs=side["mesh"]["dofs"],
                newton_iterations=side["newton_iterations_total"], steps=side["steps"],
-               solve_s=side["wall_s"]["solve_s"], ranks=side["ranks"])
+               solve_s=side["wall_s"]["solve_s"], ranks=side["ranks"],
+               git_commit=side.get("project", {}).get("git_commit", "?"))
     rec["history"] = json.loads((out / "history.json").read_text())["steps"]
     return rec
 
@@ -52,6 +53,7 @@ def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
             "wall_s": side["wall_s"]["total_s"], "status": side["status"], "message": side["message"],
             "dofs": side["mesh"]["dofs"], "newton_iterations": side["newton_iterations_total"],
             "steps": side["steps"], "solve_s": side["wall_s"]["solve_s"], "ranks": side["ranks"], "resumed": True,
+            "git_commit": side.get("project", {}).get("git_commit", "?"),
             "history": json.loads((out / "history.json").read_text())["steps"]}
 
 

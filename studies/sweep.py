@@ -54,7 +54,7 @@ import numpy as np
 
 from scenes import SceneError
 
-from .runner import run_many
+from .runner import crossing, run_many
 
 
 def _fail(where: str, msg: str) -> SceneError:
@@ -244,6 +244,15 @@ def _write_scenes(spec: Spec, folder: Path, files: dict, load_scene) -> None:
                     raise SceneError(f"spec design {did} of base {label} ({kind}): {exc}") from None
 
 
+def value_at(steps: list[dict[str, Any]], x_key: str, level: float, y_key: str) -> float | None:
+    """``y_key`` where ``x_key`` first reaches ``level`` (linear between converged steps); None
+    if it never does or already does at the first step (nothing to interpolate from)."""
+    x = np.array([s[x_key] for s in steps], dtype=float)
+    if not len(x) or x[0] >= level:
+        return None
+    return crossing(np.array([s[y_key] for s in steps], dtype=float), x, level)
+
+
 def report_value(rep: Report, steps: list[dict[str, Any]], params: dict[str, float] | None = None) -> float | None:
     if not steps:
         return None
@@ -251,17 +260,13 @@ def report_value(rep: Report, steps: list[dict[str, Any]], params: dict[str, flo
         return float(steps[-1][rep.quantity])
     if rep.how == "max":
         return float(max(s[rep.quantity] for s in steps))
-    x = np.array([s[rep.at_qoi] for s in steps], dtype=float)
-    y = np.array([s[rep.quantity] for s in steps], dtype=float)
     level = (params or {})[rep.at_value] if isinstance(rep.at_value, str) else rep.at_value
-    above = np.flatnonzero(x >= level)
-    if above.size == 0 or above[0] == 0:
-        return None
-    i = int(above[0])
-    return float(np.interp(level, x[i - 1: i + 1], y[i - 1: i + 1]))
+    return value_at(steps, rep.at_qoi, level, rep.quantity)
 
 
-def run_sweep(spec: Spec, out: Path, workers: int = 2) -> dict[str, Any]:
+def run_sweep(spec: Spec, out: Path, workers: int = 2) -> tuple[dict[str, Any], dict[tuple[str, str, str], dict]]:
+    """Run the sweep; returns its summary (also written to ``<out>/sweep.json``) and the run
+    records, histories included, keyed (base, run kind, design)."""
     files = write_scenes(spec, out)
     jobs = [(path, out / "runs" / path.stem, spec.fidelity) for path in files.values()]
     print(f"{spec.name}: {len(spec.designs)} designs x {len(spec.bases)} bases x {len(spec.kinds)} run kinds = "
@@ -288,7 +293,7 @@ def run_sweep(spec: Spec, out: Path, workers: int = 2) -> dict[str, Any]:
                "wall_s_total": sum(r["wall_s"] for r in records.values()),
                "runs": len(jobs)}
     (out / "sweep.json").write_text(json.dumps(summary, indent=1))
-    return summary
+    return summary, records
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -299,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         spec = load_spec(args.spec)
-        summary = run_sweep(spec, args.out or Path("results") / spec.name, args.workers)
+        summary, _ = run_sweep(spec, args.out or Path("results") / spec.name, args.workers)
     except SceneError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -63,7 +63,7 @@ def test_two_point_sweep_at_coarse_fidelity(tmp_path):
     base.write_text(f'[scene]\nextends = "{FREE}"\nname = "stop95"\n[[stop]]\nqoi = "tip_angle_deg"\nabove = 95.0\n')
     spec_path.write_text(text.replace(str(FREE), str(base)))
     spec = load_spec(spec_path)
-    summary = run_sweep(spec, tmp_path / "out", workers=2)
+    summary, _ = run_sweep(spec, tmp_path / "out", workers=2)
     saved = json.loads((tmp_path / "out" / "sweep.json").read_text())
     assert saved["runs"] == 2 and len(saved["designs"]) == 2
     small, large = sorted(saved["designs"], key=lambda d: d["wf_mm"])
