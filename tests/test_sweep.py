@@ -2,6 +2,7 @@
 specs refused with one line naming the field before anything runs."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -46,7 +47,7 @@ dt_max = 0.1
 
 
 @pytest.mark.slow
-def test_two_point_sweep_at_coarse_fidelity(tmp_path):
+def test_two_point_sweep_at_coarse_fidelity(tmp_path, monkeypatch):
     """wf = 10 and 12 mm around the 8 mm channel, Dragon Skin 10, to 90 deg at an 8 mm mesh: the
     larger fiber wall bends at a lower pressure (as 8-14-16 does against 8-10-16, in the
     experiment and in the fast runs) with a larger cavity, and the summary holds both designs,
@@ -73,6 +74,10 @@ def test_two_point_sweep_at_coarse_fidelity(tmp_path):
     assert large["p90_kPa"] < small["p90_kPa"]
     assert large["V90_mm3"] > small["V90_mm3"]
     assert summary["wall_s_total"] > 0
+    # the same spec named by a relative path finds both finished runs: nothing runs again
+    monkeypatch.chdir(tmp_path)
+    _, again = run_sweep(load_spec(Path("spec.toml")), Path("out"), workers=2)
+    assert all(r.get("resumed") for r in again.values()), [r.get("status") for r in again.values()]
 
 
 BAD = {
