@@ -235,6 +235,18 @@ class ResultFolder:
             w.writerows([[f"{v:.8g}" for v in r] for r in rows])
         return {"facets": len(rows), "peak_kPa": float(rows[:, 4].max()) if len(rows) else 0.0}
 
+    def write_mode(self, name: str, phi: fem.Function) -> str:
+        """<name>.xdmf: a displacement-like field (a critical mode) on the mesh's own Lagrange
+        space, at the reference configuration; returns the file name."""
+        mesh = phi.function_space.mesh
+        gdeg = mesh.ufl_domain().ufl_coordinate_element().degree()
+        out = fem.Function(fem.VectorFunctionSpace(mesh, ("CG", gdeg)), name=phi.name)
+        out.interpolate(phi)
+        with io.XDMFFile(self.comm, str(self.path / f"{name}.xdmf"), "w") as xdmf:
+            xdmf.write_mesh(mesh)
+            xdmf.write_function(out)
+        return f"{name}.xdmf"
+
     def write_json(self, name: str, data: dict[str, Any]) -> None:
         if self.comm.rank == 0:
             (self.path / name).write_text(json.dumps(data, indent=1, default=_jsonable))

@@ -13,7 +13,7 @@ from mpi4py import MPI
 
 from geometry import GeometryError, create_mesh
 from materials.resolve import resolve_material
-from scenes import PRESSURE_UNITS_TO_MPA, Scene
+from scenes import EIGENVALUE_COLUMN, PRESSURE_UNITS_TO_MPA, Scene
 
 from .errors import SceneError
 from .output import ResultFolder, check_out, command_line, project_version, versions
@@ -22,6 +22,7 @@ from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation, radial_pressure, reference_radius
 from .scene import builder_names, load_scene
 from .solver import MinDetF, NewtonSolver, VolumeControlledNewton, ramp
+from .stability import StabilityMonitor
 from .strain_range import I1barRange
 
 
@@ -102,6 +103,13 @@ def run_scene(
             solver = NewtonSolver(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, min_jacobian=min_j)
         if fields or render:
             folder.open_fields(mech, xdmf=fields)
+        monitor = None
+        if scene.solver.stability_eigenvalues:
+            # volume control: the eigenvalues are those of the displacement block, i.e. of the
+            # pressure-controlled tangent; their zero is the pressure's extremum on the path
+            vc = mech.volume_control
+            monitor = StabilityMonitor(solver.dR, solver.R, mech.u, mech.bcs, scene.solver.stability_eigenvalues,
+                                       mech.set_load, scene.t_end, dR_dp=vc.dR_dp if vc is not None else None)
         t_setup = time.perf_counter()
 
         p_history: list[list[float]] = []  # every load's pressure (MPa) at each converged step
@@ -111,7 +119,15 @@ def run_scene(
             strain_range.update()
             if fields:
                 folder.write_fields(scene.time_value(t))
-            return {k: f() for k, f in qois.items()}
+            values = {k: f() for k, f in qois.items()}
+            if monitor is not None:
+                found = len(monitor.critical)
+                values[EIGENVALUE_COLUMN] = monitor.update(t, len(p_history))
+                if len(monitor.critical) > found:
+                    c = monitor.critical[-1]
+                    _say(comm, quiet, f"  {c.kind} point: the tangent's lowest eigenvalue crosses zero at "
+                                      f"{scene.describe(c.t)} (mode . load = {c.load_alignment:.2g})")
+            return values
 
         def should_stop(values: dict[str, float]) -> str | None:
             return next((m for st in scene.stop if (m := st.reached(values[st.qoi]))), None)
@@ -122,6 +138,8 @@ def run_scene(
                       min_jacobian=min_j, easy_iterations=scene.solver.easy_iterations, breakpoints=breaks,
                       slack=mech.slack, describe=scene.describe)
         t_solve = time.perf_counter()
+        if monitor is not None and not result.completed and (why_short := monitor.near_singular(scene.describe)):
+            result = dataclasses.replace(result, message=f"{result.message}; {why_short}")
         for line in strain_range.warnings():
             _say(comm, False, line)
 
@@ -138,7 +156,8 @@ def run_scene(
         units = {"t": "-", "dt": "-", "residual_norm_N": "N", "wall_s": "s", "assemble_s": "s",
                  "linear_solve_s": "s", **{f"p{i}_{p.unit}": p.unit for i, p in enumerate(scene.pressures)},
                  **{f"added_volume{i}_mL": "mL" for i, p in enumerate(scene.pressures) if p.control == "volume"},
-                 **{q.name: q.unit or _unit_from_name(q.name) for q in scene.qois}}
+                 **{q.name: q.unit or _unit_from_name(q.name) for q in scene.qois},
+                 **({EIGENVALUE_COLUMN: "MPa/mm^2"} if monitor is not None else {})}
         error_rel = None
         if ref is not None and rows:
             mat = materials[next(iter(materials))]
@@ -173,6 +192,11 @@ def run_scene(
                 "assemble_s": sum(s.assemble_s for s in result.steps),
                 "linear_solve_s": sum(s.solve_s for s in result.steps)}
         folder.write_history(rows, units)
+        stability = None
+        if monitor is not None:
+            for k, c in enumerate(monitor.critical):
+                c.mode_file = folder.write_mode(f"critical_mode_{k + 1}", monitor.mode_function(k, mech.V))
+            stability = monitor.record(scene.describe)
         if mech.contact is not None and rows:
             folder.write_contact_field(mech)
         for name, q in qois.items():
@@ -191,7 +215,7 @@ def run_scene(
             "ranks": comm.size, "versions": versions(), "wall_s": wall,
             "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),
-            "error_rel_max": error_rel,
+            "error_rel_max": error_rel, "stability": stability,
             "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
             "fields_time_axis": scene.time_axis(), "view": {"mirror": list(mirror)},
         })

@@ -206,7 +206,37 @@ def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int
     if error is not None:
         raise GeometryError(error)
     tags = comm.bcast(tags, root=0)
+    if order > 1:
+        folded, total = folded_cells(mesh)
+        if folded:
+            raise GeometryError(f"fidelity.mesh_size_mm = {mesh_size_mm}: {folded} of {total} cells of the "
+                                f"second-order mesh of '{name}' fold over (det J <= 0 inside the cell: a mid-edge "
+                                "node placed on a surface curved more than the cell is long); refine the mesh or use "
+                                "geometry_order = 1")
     return mesh, ct, ft, tags
+
+
+def folded_cells(mesh: Any) -> tuple[int, int]:
+    """(cells whose curved geometry map has det J <= 0 somewhere, all cells), over all ranks.
+
+    A quadratic tetrahedron's det J is a cubic polynomial in the cell; it is sampled at its
+    vertices, edge midpoints and a degree-6 rule's points (a sample, not a bound: Gmsh 4.8 has
+    no Bezier-bound quality measure).  Measured on the 180 deg tube r = 2..5 mm at 3 mm: 36 of
+    710 cells fold over (min det J = -26, median 15), and XDMF output then fails inside the
+    pull-back ("Newton method failed to converge for non-affine geometry"); at 2 mm none do."""
+    import basix
+    import numpy as np
+    import ufl
+    from dolfinx import fem
+
+    verts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    mids = np.array([(verts[i] + verts[j]) / 2 for i in range(4) for j in range(i + 1, 4)])
+    rule, _ = basix.make_quadrature(basix.CellType.tetrahedron, 6)
+    pts = np.vstack([verts, mids, rule])
+    n = mesh.topology.index_map(3).size_local
+    det = fem.Expression(ufl.JacobianDeterminant(mesh), pts).eval(np.arange(n, dtype=np.int32)).reshape(n, -1)
+    folded = int((det.min(axis=1) <= 0.0).sum()) if n else 0
+    return mesh.comm.allreduce(folded), mesh.comm.allreduce(n)
 
 
 def write_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, path: Path, fmt: str) -> Tags:

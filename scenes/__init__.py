@@ -11,6 +11,7 @@ from .errors import SceneError
 from .load import load_scene_data, scene_from_dict
 from .schema import (
     COMPONENTS,
+    EIGENVALUE_COLUMN,
     PRESSURE_UNITS_TO_MPA,
     BCSpec,
     ContactSpec,
@@ -25,7 +26,8 @@ from .schema import (
     StopSpec,
 )
 
-__all__ = ["COMPONENTS", "PRESSURE_UNITS_TO_MPA", "BCSpec", "ContactSpec", "FiberSpec", "Fidelity", "MaterialSpec",
+__all__ = ["COMPONENTS", "EIGENVALUE_COLUMN", "PRESSURE_UNITS_TO_MPA",
+           "BCSpec", "ContactSpec", "FiberSpec", "Fidelity", "MaterialSpec",
            "PressureSpec", "QoISpec", "ReferenceSpec", "Scene", "SceneError", "SolverSpec", "StopSpec",
            "load_scene", "load_scene_data", "scene_from_dict"]
 

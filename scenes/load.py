@@ -17,6 +17,7 @@ from typing import Any
 from .errors import SceneError
 from .schema import (
     COMPONENTS,
+    EIGENVALUE_COLUMN,
     PRESSURE_UNITS_TO_MPA,
     BCSpec,
     ContactSpec,
@@ -182,6 +183,8 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         fail("scene.solver.max_it", f"{solver.max_it} must be at least 1")
     if not 1 <= solver.easy_iterations <= solver.max_it:
         fail("scene.solver.easy_iterations", f"{solver.easy_iterations} must be in [1, max_it = {solver.max_it}]")
+    if not 0 <= solver.stability_eigenvalues <= 20:
+        fail("scene.solver.stability_eigenvalues", f"{solver.stability_eigenvalues} must be in 0..20")
     if not 0.0 <= solver.jacobian_reuse_ratio < 1.0:
         fail("scene.solver.jacobian_reuse_ratio", f"{solver.jacobian_reuse_ratio} must be in [0, 1)")
     qois = tuple(build_table(f"scene.qoi[{i}]", QoISpec, q) for i, q in enumerate(data.get("qoi", [])))
@@ -212,7 +215,7 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         fail("scene.pressure", "the scene has no load (give a [[pressure]] or [gravity])")
     if contact is not None:
         contact.check("scene.contact")
-    qnames = {q.name for q in qois}
+    qnames = {q.name for q in qois} | ({EIGENVALUE_COLUMN} if solver.stability_eigenvalues else set())
     checks = [("scene.reference.qoi", reference)] + [(f"scene.stop[{i}].qoi", s) for i, s in enumerate(stop)]
     for where, q in checks:
         if q is not None and q.qoi not in qnames:

@@ -24,6 +24,9 @@ from .errors import SceneError
 # Pressure units accepted at the boundary; inside everything is MPa.
 PRESSURE_UNITS_TO_MPA = {"MPa": 1.0, "kPa": 1e-3, "Pa": 1e-6, "mmHg": 133.322387415e-6, "psi": 6.894757e-3}
 COMPONENTS = {"x": 0, "y": 1, "z": 2}
+# The history column of the tangent's lowest eigenvalue ([solver] stability_eigenvalues > 0),
+# which a [[stop]] may name like a QoI.
+EIGENVALUE_COLUMN = "tangent_eigenvalue_min_MPa_mm2"
 
 
 def fail(where: str, msg: str) -> typing.NoReturn:
@@ -167,6 +170,9 @@ class SolverSpec:
     jacobian_reuse_ratio: float = 0.0
     # The load step grows by 1.5x after a solve of at most this many Newton iterations.
     easy_iterations: int = 5
+    # The tangent's eigenvalues nearest zero computed after every converged step (fem.stability:
+    # where the lowest crosses zero a limit or bifurcation point is recorded); 0 = none.
+    stability_eigenvalues: int = 0
     petsc: dict[str, Any] = field(default_factory=dict)
 
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from scenes import load_scene
+from scenes import EIGENVALUE_COLUMN, load_scene
 
 from .runner import crossing, curve, run_many
 
@@ -49,8 +49,11 @@ def cheapest_fidelity(case: str) -> str:
 
 
 def key_spec(case: str) -> tuple[str, str]:
-    """(quantity, how): how is 'last', 'max' or 'p180' (pressure where tip_angle_deg = 180)."""
+    """(quantity, how): how is 'last', 'max', 'p180' (pressure where tip_angle_deg = 180) or
+    'critical' (pressure where the tangent's lowest eigenvalue crosses zero)."""
     name = Path(case).name
+    if name in ("column_euler", "ring_external"):
+        return "pressure_kPa", "critical"
     if case.startswith("bending/"):
         return ("pressure_kPa", "p180") if name.endswith("_free") else ("block_force_N", "max")
     if case.startswith("cuff/"):
@@ -69,6 +72,10 @@ def key_number(case: str, steps: list[dict[str, Any]]) -> float | None:
         return float(y[-1])
     if how == "max":
         return float(y.max())
+    if how == "critical":
+        w = [s[EIGENVALUE_COLUMN] for s in steps]
+        i = next((i for i in range(1, len(w)) if w[i - 1] > 0.0 >= w[i]), None)
+        return None if i is None else float(y[i - 1] + (y[i] - y[i - 1]) * w[i - 1] / (w[i - 1] - w[i]))
     return crossing(*curve({"history": steps}, "tip_angle_deg"), 180.0)
 
 

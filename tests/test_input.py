@@ -63,6 +63,12 @@ GEOMETRY = {
                               "scene.geometry.mesh_size_mm: the mesh size belongs to [fidelity.<name>]"),
     "negative_mesh_size": (tube(lambda t: t.replace("mesh_size_mm = 1.6", "mesh_size_mm = -1.0")), [],
                            "scene.fidelity.fast.mesh_size_mm"),
+    # a quadratic mesh coarser than the inner wall's curvature folds over (measured: 1 of 489 cells)
+    "folded_curved_cells": (tube(lambda t: t.replace("inner_radius_mm = 10.0", "inner_radius_mm = 2.0")
+                                 .replace("outer_radius_mm = 20.0", "outer_radius_mm = 5.0")
+                                 .replace("height_mm = 2.0", "height_mm = 60.0")
+                                 .replace("mesh_size_mm = 1.6", "mesh_size_mm = 3.0")), [],
+                            "scene.fidelity.fast.mesh_size_mm = 3.0: "),
     "tiny_mesh_size": (tube(lambda t: t.replace("mesh_size_mm = 1.6", "mesh_size_mm = 0.03")), [],
                        "scene.fidelity.fast.mesh_size_mm = 0.03: about"),
     "fiber_layer_too_thick": (child(ACTUATOR, "[geometry]\nfiber_layer_mm = 1.0\n"), [],
@@ -146,6 +152,11 @@ SOLVER = {
     "easy_above_max": (tube(lambda t: t + "\n[solver]\nmax_it = 4\neasy_iterations = 6\n"), [],
                        "scene.solver.easy_iterations"),
     "bad_linear": (tube(lambda t: t + '\n[solver]\nlinear = "cholmod"\n'), [], "scene.solver.linear"),
+    "too_many_eigenvalues": (tube(lambda t: t + "\n[solver]\nstability_eigenvalues = 50\n"), [],
+                             "scene.solver.stability_eigenvalues: 50 must be in 0..20"),
+    "eigenvalue_stop_without_stability": (
+        tube(lambda t: t + '\n[[stop]]\nqoi = "tangent_eigenvalue_min_MPa_mm2"\nbelow = 0.0\n'), [],
+        "scene.stop[0].qoi: 'tangent_eigenvalue_min_MPa_mm2' is not a declared [[qoi]]"),
     "negative_weight_quadrature": (tube(lambda t: t.replace("quadrature_degree = 4", "quadrature_degree = 3", 1)), [],
                                    "scene.fidelity.fast.quadrature_degree: 3: this tetrahedron rule has a negative"),
     "petsc_unknown_type": (tube(lambda t: t), ["--petsc", "ksp_type=nonsense"], "PETSc refused the solver options"),

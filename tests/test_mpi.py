@@ -8,7 +8,7 @@ from conftest import cli
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("case", ["tube_neohooke", "tube_fiber"])
+@pytest.mark.parametrize("case", ["tube_neohooke", "tube_fiber", "ring_external"])
 def test_one_and_two_ranks_agree(case, tmp_path):
     runs = {}
     for ranks in (1, 2):
@@ -21,6 +21,13 @@ def test_one_and_two_ranks_agree(case, tmp_path):
     for a, b in zip(runs[1], runs[2]):
         assert a["inner_radius_mm"] == pytest.approx(b["inner_radius_mm"], rel=1e-6)
         assert a["newton_iterations"] == b["newton_iterations"]
+    if case == "ring_external":  # the stability monitor: SLEPc on the distributed tangent
+        scale = max(abs(r["tangent_eigenvalue_min_MPa_mm2"]) for r in runs[1])
+        for a, b in zip(runs[1], runs[2]):
+            assert abs(a["tangent_eigenvalue_min_MPa_mm2"] - b["tangent_eigenvalue_min_MPa_mm2"]) < 1e-6 * scale
+        crit = [json.loads((tmp_path / f"np{n}" / "sidecar.json").read_text())["stability"]["critical_points"]
+                for n in (1, 2)]
+        assert len(crit[0]) == len(crit[1]) == 1 and crit[0][0]["t"] == pytest.approx(crit[1][0]["t"], rel=1e-6)
 
 
 @pytest.mark.mpi

@@ -1,0 +1,190 @@
+"""Stability along a load path: the tangent's eigenvalues nearest zero at each converged state.
+
+An equilibrium u(t) of R(u; t) = 0 is stable while the tangent K = dR/du is positive definite
+on the admissible displacements (for conservative loads K is the second variation of the
+potential).  Where the lowest eigenvalue crosses zero the path meets a critical point; with
+phi the critical mode and f = dR/dt the load vector (finite-differenced in t):
+  - a limit point if phi . f != 0: the load passes an extremum along the path;
+  - a bifurcation point if phi . f = 0: another branch crosses (Euler buckling of a column,
+    lateral buckling), and load stepping walks on along the now unstable branch.
+The eigenproblem is K phi = omega M phi with M the L2 Gram matrix of the displacement space
+(M_ij = int N_i . N_j dX, unit density), so omega is a Rayleigh quotient
+int grad(phi) : A : grad(phi) dX / int |phi|^2 dX in MPa/mm^2, independent of the mesh as it is
+refined.  Dirichlet rows carry K_ii = 1 and M_ii = 0: their eigenvalues are infinite and never
+found.  SLEPc solves it by shift-and-invert about sigma = 0 with MUMPS LU (one extra
+factorization per step), the eigenvalues nearest zero first; K is not symmetric under
+follower pressure, so the problem is taken as non-Hermitian and omega's real part is used.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from dolfinx.fem import petsc as fpetsc
+from mpi4py import MPI
+from petsc4py import PETSc
+from slepc4py import SLEPc
+
+# |phi . f| / (|phi| |f|) below this: the mode is orthogonal to the load, a bifurcation
+# (a perfect structure gives round-off; its mesh, a few 1e-3 at most)
+BIFURCATION_ALIGNMENT = 0.05
+
+
+@dataclass
+class CriticalPoint:
+    t: float  # load parameter where the lowest eigenvalue crosses zero (linear in t between the steps)
+    step: int  # the first converged step past it
+    kind: str  # "limit" | "bifurcation"
+    load_alignment: float  # |phi . f| / (|phi| |f|) of the mode at the step nearer the crossing
+    eigenvalues_MPa_mm2: tuple[float, float]  # the lowest eigenvalue on either side
+    mode_file: str = ""
+
+
+@dataclass
+class StabilityMonitor:
+    """Computes the ``n`` eigenvalues of the tangent nearest zero after every converged step,
+    and records where the lowest crosses zero (``critical``)."""
+
+    dR: fem.FormMetaClass
+    R: fem.FormMetaClass
+    u: fem.Function
+    bcs: list
+    n: int
+    set_load: Callable[[float], None]
+    span: float
+    # the load vector: dR/dp of a volume-controlled cavity's pressure p (its ufl form; the
+    # eigenvalues are then those of the displacement block, the pressure-controlled tangent,
+    # whose zero is the pressure's extremum along the volume path), or None: dR/dt by differences
+    dR_dp: Any = None
+    history: list[tuple[float, float]] = field(default_factory=list)  # (t, lowest eigenvalue)
+    critical: list[CriticalPoint] = field(default_factory=list)
+    eigen_s: float = 0.0
+    modes: dict[int, PETSc.Vec] = field(default_factory=dict)  # critical point index -> mode
+
+    def __post_init__(self) -> None:
+        V = self.u.function_space
+        comm = V.mesh.comm
+        self.K = fpetsc.create_matrix(self.dR)
+        w, v = ufl.TrialFunction(V), ufl.TestFunction(V)
+        self.M = fpetsc.assemble_matrix(fem.form(ufl.inner(w, v) * ufl.dx), self.bcs, diagonal=0.0)
+        self.M.assemble()
+        self.phi, self._prev = self.K.createVecRight(), self.K.createVecRight()
+        self._f, self._r = fpetsc.create_vector(self.R), fpetsc.create_vector(self.R)
+        self._dR_dp = fem.form(self.dR_dp) if self.dR_dp is not None else None
+        eps = SLEPc.EPS().create(comm)
+        eps.setOptionsPrefix("spa_stability_")
+        eps.setOperators(self.K, self.M)
+        eps.setProblemType(SLEPc.EPS.ProblemType.GNHEP)
+        eps.setDimensions(self.n, max(2 * self.n + 1, self.n + 8))
+        eps.setTarget(0.0)
+        eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
+        eps.setTolerances(1e-8, 200)
+        st = eps.getST()
+        st.setType(SLEPc.ST.Type.SINVERT)
+        st.setShift(0.0)
+        ksp = st.getKSP()
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType("lu")
+        pc.setFactorSolverType("mumps")
+        self.eps = eps
+        self._prev_value: float | None = None
+
+    def _eigenvalues(self) -> list[tuple[float, PETSc.Vec]]:
+        self.K.zeroEntries()
+        fpetsc.assemble_matrix(self.K, self.dR, self.bcs)
+        self.K.assemble()
+        self.eps.setOperators(self.K, self.M)
+        self.eps.solve()
+        found = []
+        for i in range(self.eps.getConverged()):
+            vec = self.K.createVecRight()
+            value = self.eps.getEigenpair(i, vec)
+            found.append((float(value.real), vec))
+        if not found:
+            raise RuntimeError(f"stability: SLEPc found no eigenvalue of the tangent "
+                               f"(reason {self.eps.getConvergedReason()})")
+        return sorted(found, key=lambda p: p[0])
+
+    def _assemble(self, vec: PETSc.Vec, form: Any) -> None:
+        with vec.localForm() as loc:
+            loc.set(0.0)
+        fpetsc.assemble_vector(vec, form)
+        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        fpetsc.set_bc(vec, self.bcs, x0=self.u.vector, scale=-1.0)
+
+    def _load_alignment(self, t: float, phi: PETSc.Vec) -> float:
+        """|phi . f| / (|phi| |f|) with f = dR/dp (volume control) or f = (R(u; t + h) - R(u; t)) / h,
+        h = 1e-6 of the path (a step's state: the residual's Dirichlet rows are those of u)."""
+        if self._dR_dp is not None:
+            self._assemble(self._f, self._dR_dp)
+        else:
+            for t_i, vec in ((t + 1e-6 * self.span, self._f), (t, self._r)):
+                self.set_load(t_i)
+                self._assemble(vec, self.R)
+            self.set_load(t)
+            self._f.axpy(-1.0, self._r)
+        nf, nphi = self._f.norm(), phi.norm()
+        return abs(phi.dot(self._f)) / (nf * nphi) if nf > 0 and nphi > 0 else math.nan
+
+    def update(self, t: float, step: int) -> float:
+        """The lowest eigenvalue (MPa/mm^2) at the converged state of load parameter t."""
+        t0 = time.perf_counter()
+        pairs = self._eigenvalues()
+        value, vec = pairs[0]
+        prev = self._prev_value
+        if prev is not None and prev > 0.0 >= value:
+            t_prev = self.history[-1][0]
+            t_c = t_prev + (t - t_prev) * prev / (prev - value)
+            near_vec, near_t = (self._prev, t_prev) if abs(prev) < abs(value) else (vec, t)
+            align = self._load_alignment(near_t, near_vec)
+            kind = "bifurcation" if align < BIFURCATION_ALIGNMENT else "limit"
+            self.modes[len(self.critical)] = near_vec.copy()
+            self.critical.append(CriticalPoint(t_c, step, kind, align, (prev, value)))
+        vec.copy(self._prev)
+        self._prev_value = value
+        self.history.append((t, value))
+        self.eigen_s += time.perf_counter() - t0
+        return value
+
+    def near_singular(self, describe: Callable[[float], str]) -> str:
+        """Why a ramp that ended short may have ended at a critical point: the lowest eigenvalue
+        fell below a tenth of its largest value on the path and extrapolates to zero just ahead
+        (linearly from the last two steps), or '' if not."""
+        if len(self.history) < 2:
+            return ""
+        (t1, w1), (t2, w2) = self.history[-2:]
+        top = max(w for _, w in self.history)
+        if not (0.0 < w2 < w1 and w2 < 0.1 * top):
+            return ""
+        t_zero = t2 + (t2 - t1) * w2 / (w1 - w2)
+        return (f"the tangent's lowest eigenvalue fell to {w2 / top:.2g} of its largest on the path and extrapolates "
+                f"to zero at {describe(t_zero)}: the path ends at a critical point of the structure (a limit point "
+                "that load stepping cannot pass, or a bifurcation), not at a failure of the linear solver")
+
+    def record(self, describe: Callable[[float], str]) -> dict[str, Any]:
+        return {"eigenvalues": self.n, "eigen_s": self.eigen_s, "unit": "MPa/mm^2",
+                "problem": "K phi = omega M phi, M the L2 Gram matrix; shift-invert about 0 (MUMPS)",
+                "bifurcation_alignment_below": BIFURCATION_ALIGNMENT,
+                "critical_points": [{"t": c.t, "at": describe(c.t), "step": c.step, "kind": c.kind,
+                                     "load_alignment": c.load_alignment,
+                                     "eigenvalues_either_side_MPa_mm2": list(c.eigenvalues_MPa_mm2),
+                                     "mode_file": c.mode_file} for c in self.critical]}
+
+    def mode_function(self, index: int, V: fem.FunctionSpace) -> fem.Function:
+        """The critical mode ``index`` as a displacement field scaled to a largest nodal value of 1."""
+        phi = fem.Function(V, name="critical_mode")
+        self.modes[index].copy(phi.vector)
+        phi.x.scatter_forward()
+        top = V.mesh.comm.allreduce(float(np.max(np.abs(phi.x.array))) if phi.x.array.size else 0.0,
+                                    op=MPI.MAX)
+        if top > 0:
+            phi.x.array[:] /= top
+        return phi
