@@ -44,6 +44,9 @@ class CriticalPoint:
     kind: str  # "limit" | "bifurcation"
     load_alignment: float  # |phi . f| / (|phi| |f|) of the mode at the step nearer the crossing
     eigenvalues_MPa_mm2: tuple[float, float]  # the lowest eigenvalue on either side
+    # int phi dX / int |phi| dX: a mode symmetric about a symmetry plane of the body has no
+    # mean component normal to it; a sideways (lateral) mode has one
+    mode_mean_direction: tuple[float, float, float] = (0.0, 0.0, 0.0)
     mode_file: str = ""
 
 
@@ -78,6 +81,9 @@ class StabilityMonitor:
         self.phi, self._prev = self.K.createVecRight(), self.K.createVecRight()
         self._f, self._r = fpetsc.create_vector(self.R), fpetsc.create_vector(self.R)
         self._dR_dp = fem.form(self.dR_dp) if self.dR_dp is not None else None
+        self._mode = fem.Function(V)
+        self._mean = [fem.form(self._mode[i] * ufl.dx) for i in range(3)]
+        self._size = fem.form(ufl.sqrt(ufl.inner(self._mode, self._mode)) * ufl.dx)
         eps = SLEPc.EPS().create(comm)
         eps.setOptionsPrefix("spa_stability_")
         eps.setOperators(self.K, self.M)
@@ -134,6 +140,14 @@ class StabilityMonitor:
         nf, nphi = self._f.norm(), phi.norm()
         return abs(phi.dot(self._f)) / (nf * nphi) if nf > 0 and nphi > 0 else math.nan
 
+    def _mean_direction(self, phi: PETSc.Vec) -> tuple[float, float, float]:
+        phi.copy(self._mode.vector)
+        self._mode.x.scatter_forward()
+        comm = self.u.function_space.mesh.comm
+        size = comm.allreduce(fem.assemble_scalar(self._size), op=MPI.SUM)
+        mean = [comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) / size for f in self._mean]
+        return (mean[0], mean[1], mean[2])
+
     def update(self, t: float, step: int) -> float:
         """The lowest eigenvalue (MPa/mm^2) at the converged state of load parameter t."""
         t0 = time.perf_counter()
@@ -147,7 +161,7 @@ class StabilityMonitor:
             align = self._load_alignment(near_t, near_vec)
             kind = "bifurcation" if align < BIFURCATION_ALIGNMENT else "limit"
             self.modes[len(self.critical)] = near_vec.copy()
-            self.critical.append(CriticalPoint(t_c, step, kind, align, (prev, value)))
+            self.critical.append(CriticalPoint(t_c, step, kind, align, (prev, value), self._mean_direction(near_vec)))
         vec.copy(self._prev)
         self._prev_value = value
         self.history.append((t, value))
@@ -176,6 +190,7 @@ class StabilityMonitor:
                 "critical_points": [{"t": c.t, "at": describe(c.t), "step": c.step, "kind": c.kind,
                                      "load_alignment": c.load_alignment,
                                      "eigenvalues_either_side_MPa_mm2": list(c.eigenvalues_MPa_mm2),
+                                     "mode_mean_direction": list(c.mode_mean_direction),
                                      "mode_file": c.mode_file} for c in self.critical]}
 
     def mode_function(self, index: int, V: fem.FunctionSpace) -> fem.Function:

@@ -41,6 +41,10 @@ def test_ring_buckles_at_levy_pressure(tmp_path):
     w = np.array([r["tangent_eigenvalue_min_MPa_mm2"] for r in s.steps])
     assert np.ptp(np.diff(w)) < 1e-3 * abs(np.diff(w)).mean()
     assert (tmp_path / "ring" / c["mode_file"]).exists()
+    # the n = 2 ovalization, w ~ cos 2 theta: on the quarter its mean moves out along one axis
+    # and in along the other by as much, and not at all along the ring's axis
+    mx, my, mz = c["mode_mean_direction"]
+    assert mx * my < 0 and abs(abs(mx) / abs(my) - 1) < 1e-3 and abs(mz) < 1e-6
 
 
 @pytest.mark.slow
