@@ -74,6 +74,10 @@ cuff: setup
 design: setup
 	$(PYTHON) -m studies.design --workers $(NP)
 
+# What kappa/mu (1e2, 1e3, 1e4) does to P2: the tube against its radial solution, p180: results/locking/.
+locking: setup
+	$(PYTHON) -m studies.sweep studies/specs/locking.toml --workers $(NP)
+
 # Every shipped case unchanged at its cheapest fidelity, one key number each: results/cases/.
 cases: setup
 	$(PYTHON) -m studies.cases --workers $(NP)

@@ -14,8 +14,8 @@ to report::
     scenes = { free = "../../cases/bending/8-10-16_dragon_skin_10_free.toml" }   # relative to the spec
 
     [[sweep]]                         # the product of these values; several [[sweep]] tables add up
-    wc_mm = [8.0]
-    wf_mm = { from = 9.5, to = 14.0, steps = 7 }
+    wc_mm = [8.0]                     # a geometry key, or materials.<region>.<key> (* = every
+    wf_mm = { from = 9.5, to = 14.0, steps = 7 }    # region), e.g. "materials.*.kappa_over_mu" = [...]
 
     [[report]]                        # one number per design and base
     name = "p180_kPa"
@@ -31,7 +31,7 @@ to report::
     mesh_size_mm = 8.0
 
 Each design of each base becomes a scene file ``<out>/scenes/<base>_<kind>_<design>.toml`` that
-extends the base scene with the design's geometry values; it is checked (``fem.scene``) before
+extends the base scene with the design's geometry and material values; it is checked (``fem.scene``) before
 anything runs, so a value the geometry cannot take fails at once with one line naming it.  Runs
 go through ``studies.runner.run_many`` (one process per scene, finished runs are resumed).
 Writes ``<out>/sweep.json``: per base and design, the values, each run's status and the reports.
@@ -145,8 +145,9 @@ def load_spec(path: Path) -> Spec:
     for i, sw in enumerate(data.get("sweep", [])):
         if not isinstance(sw, dict) or not sw:
             raise _fail(f"spec.sweep[{i}]", "needs geometry keys with lists or ranges of values")
-        keys = list(sw)
-        axes = [_values(f"spec.sweep[{i}].{k}", sw[k]) for k in keys]
+        flat = _flatten(f"spec.sweep[{i}]", sw)
+        keys = list(flat)
+        axes = [_values(f"spec.sweep[{i}].{k}", flat[k]) for k in keys]
         designs += [dict(zip(keys, combo)) for combo in itertools.product(*axes)]
     if not designs:
         raise _fail("spec.sweep", "needs at least one [[sweep]] table")
@@ -182,9 +183,31 @@ def load_spec(path: Path) -> Spec:
                 path, bases, params, designs, reports, add, fid)
 
 
+def _flatten(where: str, table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Sweep keys as dotted paths: a geometry key (``wf_mm``) or ``materials.<region>.<key>``
+    (``<region>`` = ``*``: every region of the base scene), written as a quoted or a dotted key."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict) and set(value) != {"from", "to", "steps"}:
+            out.update(_flatten(where, value, path + "."))
+            continue
+        parts = path.split(".")
+        if len(parts) != 1 and not (len(parts) == 3 and parts[0] == "materials"):
+            raise _fail(f"{where}.{path}", "a sweep key is a geometry key or materials.<region>.<key> "
+                                           "(<region> = * for every region)")
+        out[path] = value
+    return out
+
+
 def design_id(values: dict[str, float]) -> str:
-    """e.g. wc8_wf10p75 for {wc_mm: 8, wf_mm: 10.75}: an identifier (scene names allow - and _)."""
-    return "_".join(f"{k.removesuffix('_mm')}{v:g}".replace(".", "p").replace("-", "m") for k, v in values.items())
+    """e.g. wc8_wf10p75 for {wc_mm: 8, wf_mm: 10.75}, all_kappa_over_mu1000 for
+    {"materials.*.kappa_over_mu": 1000}: an identifier (scene names allow - and _)."""
+    def short(k: str) -> str:
+        parts = k.split(".")
+        return k.removesuffix("_mm") if len(parts) == 1 else ("all" if parts[1] == "*" else parts[1]) + "_" + parts[2]
+
+    return "_".join(f"{short(k)}{v:g}".replace(".", "p").replace("-", "m") for k, v in values.items())
 
 
 def _toml_value(v: Any) -> str:
@@ -232,7 +255,17 @@ def _write_scenes(spec: Spec, folder: Path, files: dict, load_scene) -> None:
                 qois = spec.add.get(kind, {}).get("qoi", [])
                 if qois:
                     lines.append('append = ["qoi"]')
-                lines += ["", "[geometry]", *(f"{k} = {v!r}" for k, v in values.items())]
+                geometry = {k: v for k, v in values.items() if "." not in k}
+                if geometry:
+                    lines += ["", "[geometry]", *(f"{k} = {v!r}" for k, v in geometry.items())]
+                regions: dict[str, dict[str, float]] = {}
+                for k, v in values.items():
+                    if "." in k:
+                        _, region, key = k.split(".")
+                        for r in (load_scene(base).materials if region == "*" else [region]):
+                            regions.setdefault(r, {})[key] = v
+                for r, table in regions.items():
+                    lines += ["", f"[materials.{r}]", *(f"{k} = {v!r}" for k, v in table.items())]
                 for q in qois:
                     lines += ["", "[[qoi]]", *(f"{k} = {_toml_value(v)}" for k, v in q.items())]
                 for name, table in spec.fidelity_table.items():
@@ -271,7 +304,7 @@ def run_sweep(spec: Spec, out: Path, workers: int = 2) -> tuple[dict[str, Any], 
     records, histories included, keyed (base, run kind, design)."""
     files = write_scenes(spec, out)
     jobs = [(path, out / "runs" / path.stem, spec.fidelity) for path in files.values()]
-    print(f"{spec.name}: {len(spec.designs)} designs x {len(spec.bases)} bases x {len(spec.kinds)} run kinds = "
+    print(f"{spec.name}: {len(spec.designs)} designs x {len(spec.bases)} bases, run kinds {', '.join(spec.kinds)}: "
           f"{len(jobs)} runs at {spec.fidelity}, {workers} at a time", flush=True)
     records = dict(zip(files, run_many(jobs, workers=workers, fields=False)))
     rows = []
@@ -286,6 +319,8 @@ def run_sweep(spec: Spec, out: Path, workers: int = 2) -> tuple[dict[str, Any], 
                                      "newton_iterations": rec.get("newton_iterations"),
                                      "scene": str(files[(label, kind, did)])}
             for rep in spec.reports:
+                if rep.run not in spec.bases[label]:  # a report of a run kind this base has not
+                    continue
                 rec = records[(label, rep.run, did)]
                 ok = rec.get("status") in ("completed", "stopped", "incomplete")
                 row[rep.name] = report_value(rep, rec.get("history", []), spec.params[label]) if ok else None

@@ -87,6 +87,8 @@ BAD = {
     "geometry_refuses": ("", "spec design wf8p5 of base dragon_skin_10 (free): scene.geometry.fiber_layer_mm = 0.5 "
                              "does not fit between the channel and the fiber wall"),
     "unknown_param": ("", "spec.report[0].at.value: 'p_op_kPa'"),
+    "unsweepable_key": ("", "spec.sweep[0].solver.rtol: a sweep key is a geometry key or materials.<region>.<key>"),
+    "material_refuses": ("", "spec design inner_kappa_over_mum5 of base dragon_skin_10 (free): scene.materials.inner:"),
 }
 
 
@@ -103,9 +105,31 @@ def test_bad_spec_is_one_line(case, tmp_path, capsys):
         text = text.replace("wf_mm = [10.0, 12.0]", "wf_mm = [10.0, 8.5]")
     if case == "unknown_param":
         text = text.replace("value = 90.0 }", 'value = "p_op_kPa" }', 1)
+    if case == "unsweepable_key":
+        text = text.replace("wf_mm = [10.0, 12.0]", '"solver.rtol" = [1e-6, 1e-8]')
+    if case == "material_refuses":
+        text = text.replace("wf_mm = [10.0, 12.0]", '"materials.inner.kappa_over_mu" = [100.0, -5.0]')
     spec = tmp_path / "spec.toml"
     spec.write_text(text)
     assert main([str(spec), "--out", str(tmp_path / "out")]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and BAD[case][1] in lines[0], lines
     assert not (tmp_path / "out").exists()
+
+
+def test_material_keys_are_swept_in_every_region(tmp_path):
+    """"materials.*.kappa_over_mu" writes the value into every region of the base scene and
+    "materials.<region>.<key>" into that region only; the generated scenes load with them."""
+    from fem.scene import load_scene
+    from studies.sweep import load_spec, write_scenes
+
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(SPEC.replace("wf_mm = [10.0, 12.0]", '"materials.*.kappa_over_mu" = [1000.0]\n'
+                                      'materials.scl.stress_scale = [1.0, 2.0]'))
+    files = write_scenes(load_spec(spec_path), tmp_path / "out")
+    assert sorted(d for _, _, d in files) == ["all_kappa_over_mu1000_scl_stress_scale1",
+                                              "all_kappa_over_mu1000_scl_stress_scale2"]
+    scene = load_scene(files[("dragon_skin_10", "free", "all_kappa_over_mu1000_scl_stress_scale2")])
+    assert {m.kappa_over_mu for m in scene.materials.values()} == {1000.0} and len(scene.materials) == 5
+    assert scene.materials["scl"].stress_scale == 2.0 and scene.materials["inner"].stress_scale == 1.0
+    assert scene.materials["inner"].preset  # the base's table is merged into, not replaced
