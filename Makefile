@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design locking lint clean
 
 setup: .venv/.setup-done
 
