@@ -72,6 +72,34 @@ def _max_displacement(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[]
     return value
 
 
+def _span(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
+    """The deformed body's extent along one axis, max - min of x_i = X_i + u_i over the nodes
+    of the displacement space (vertices and, for P2, edge midpoints), over ``regions`` if given:
+    e.g. the lateral span of a bending actuator, whose experiments call it buckled once the span
+    exceeds 1.5 x its width.  Of the model as meshed: a model cut on a symmetry plane normal to
+    the axis needs its mirror image added by hand."""
+    i = _single_axis(spec, where)
+    comm = mech.mesh.comm
+    n = mech.V.dofmap.index_map.size_local
+    X = mech.V.tabulate_dof_coordinates()[:n, i]
+    nodes = np.arange(n)
+    if spec.regions:
+        unknown = [r for r in spec.regions if r not in mech.cell_names]
+        if unknown:
+            raise SceneError(f"{where}.regions: no region '{unknown[0]}' (geometry has {', '.join(mech.cell_names)})")
+        cells = np.hstack([mech.cell_tags.find(mech.cell_names[r]) for r in spec.regions])
+        dofs = np.unique(mech.V.dofmap.list.array.reshape(-1, mech.V.dofmap.dof_layout.num_dofs)[cells].ravel())
+        nodes = dofs[dofs < n]
+
+    def value() -> float:
+        x = X[nodes] + mech.u.x.array.reshape(-1, 3)[nodes, i]
+        hi = comm.allreduce(float(x.max()) if x.size else -math.inf, op=MPI.MAX)
+        lo = comm.allreduce(float(x.min()) if x.size else math.inf, op=MPI.MIN)
+        return hi - lo
+
+    return value
+
+
 def _pressure(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
     """The applied pressure of the first load, in the unit of its scene field."""
 
@@ -272,7 +300,8 @@ class LineDeflection:
 KINDS = {"mean_radius": _mean_radius, "mean_displacement": _mean_displacement,
          "max_displacement": _max_displacement, "pressure": _pressure, "tip_angle": _tip_angle,
          "reaction": _reaction, "line_deflection": LineDeflection, "cavity_volume": _cavity_volume,
-         "max_component": _max_component, "contact": _contact, "max_principal_strain": _max_principal_strain}
+         "max_component": _max_component, "contact": _contact, "max_principal_strain": _max_principal_strain,
+         "span": _span}
 
 
 # What each kind reads from its [[qoi]] table besides name and kind (checked before meshing).

@@ -149,3 +149,20 @@ def test_a_step_ending_within_rounding_of_a_kink_lands_on_it():
     assert next_time(0.3, 0.1, 1.0, 1.0, stops) == pytest.approx(0.4)
     assert next_time(0.25, 0.1, 1.0, 1.0, stops) == 0.3
     assert next_time(0.95, 0.05 - 1e-12, 1.0, 1.0, stops) == 1.0
+
+
+def test_span_is_the_deformed_outer_radius(tmp_path):
+    """The quarter tube's extent along x runs from the plane x = 0 (held) to the outer wall's
+    node on the x axis: the deformed outer radius.  The outer wall's mean radius averages the
+    quadratic surface between its nodes, which lies inside the circle through them by
+    O((h/R)^4) = 4e-5 at h = 1.6 mm, R = 20 mm (measured: 1.2e-5 at the last step).  Over the
+    wall region the span is the same."""
+    def edit(d):
+        d["qoi"] += [{"name": "span_x_mm", "kind": "span", "axes": "x"},
+                     {"name": "wall_span_x_mm", "kind": "span", "axes": "x", "regions": ["wall"]},
+                     {"name": "outer_radius_mm", "kind": "mean_radius", "surface": "outer", "axes": "xy"}]
+    s = run(variant("tube_neohooke", edit), tmp_path)
+    for r in s.steps:
+        assert r["span_x_mm"] == pytest.approx(r["outer_radius_mm"], rel=4e-5)
+        assert r["wall_span_x_mm"] == r["span_x_mm"]
+    assert s.steps[-1]["span_x_mm"] > 20.5  # it moved
