@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design locking lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design buckling locking lint clean
 
 setup: .venv/.setup-done
 
@@ -73,6 +73,10 @@ cuff: setup
 # results/design/summary.json, front.png, analytic_vs_fem.png; docs/design.md.
 design: setup
 	$(PYTHON) -m studies.design --workers $(NP)
+
+# Lateral buckling under block force, the six configurations on the full model: results/buckling/.
+buckling: setup
+	$(PYTHON) -m studies.sweep studies/specs/buckling.toml --workers $(NP)
 
 # What kappa/mu (1e2, 1e3, 1e4) does to P2: the tube against its radial solution, p180: results/locking/.
 locking: setup

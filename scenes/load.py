@@ -45,7 +45,8 @@ def load_scene(path: str | Path) -> Scene:
 def load_scene_data(path: str | Path, _chain: tuple[Path, ...] = ()) -> tuple[dict[str, Any], str]:
     """The scene's TOML tables with ``extends`` resolved, and the text of every file read.
 
-    A scene may extend a base scene (a path relative to its own file): tables merge key by
+    A scene may extend a base scene (a path relative to its own file), or a list of them, merged
+    left to right (a case, then an overlay such as a full-model variant): tables merge key by
     key, any other value (lists included) replaces the base's, except the lists of tables that
     ``[scene] append = [...]`` names ("pressure", "bc", "qoi", "stop"): the child's entries are
     added to the base's.  A child without its own ``name`` is named after its file."""
@@ -70,11 +71,19 @@ def load_scene_data(path: str | Path, _chain: tuple[Path, ...] = ()) -> tuple[di
         raise SceneError(f"{path}: scene.scene.append = {append!r} must list some of {', '.join(_LISTS)}")
     if base is not None:
         own_name = isinstance(head, dict) and "name" in head
-        parent, parent_text = load_scene_data(path.parent / coerce("scene.scene.extends", str, base), (*_chain, real))
+        bases = base if isinstance(base, list) else [base]
+        if not bases:
+            raise SceneError(f"{path}: scene.scene.extends = [] names no base scene")
+        parent: dict[str, Any] = {}
+        texts = []
+        for b in bases:  # several bases merge left to right: a case, then overlays on it
+            more, more_text = load_scene_data(path.parent / coerce("scene.scene.extends", str, b), (*_chain, real))
+            parent = _merge(parent, more) if parent else more
+            texts.append(f"# extends {b}\n{more_text}")
         data = _merge(parent, data, set(append))
         if not own_name:  # a child never inherits its parent's name (and so its result folder)
             data["scene"]["name"] = "".join(c if c.isalnum() or c in "-_" else "_" for c in path.stem)
-        text = f"# extends {base}\n{parent_text}\n# ---- {path.name}\n{text}"
+        text = "\n".join(texts) + f"\n# ---- {path.name}\n{text}"
     return data, text
 
 

@@ -34,3 +34,21 @@ def test_schema_errors_need_no_fem():
     data["pressure"][0]["unit"] = "bar"
     with pytest.raises(SceneError, match=r"scene.pressure\[0\].unit"):
         scene_from_dict(data)
+
+
+def test_several_bases_merge_left_to_right(tmp_path):
+    """extends = [case, overlay]: the overlay's tables merge into the case's key by key and its
+    lists replace the case's; the child comes last; the recorded text holds all three."""
+    from scenes import load_scene
+
+    (tmp_path / "overlay.toml").write_text('[geometry]\nsector_deg = 180.0\n[[bc]]\nsurfaces = ["bottom", "top"]\n'
+                                           'fix = ["z"]\n[[bc]]\nsurfaces = ["sym_y"]\nfix = ["y"]\n')
+    child = tmp_path / "child.toml"
+    child.write_text(f'[scene]\nextends = ["{ROOT / "cases" / "tube_neohooke.toml"}", "overlay.toml"]\n'
+                     '[geometry]\nheight_mm = 3.0\n')
+    scene = load_scene(child)
+    assert scene.geometry["sector_deg"] == 180.0 and scene.geometry["height_mm"] == 3.0
+    assert scene.geometry["inner_radius_mm"] == 10.0  # from the case
+    assert [b.surfaces for b in scene.bcs] == [("bottom", "top"), ("sym_y",)]  # the overlay's list
+    assert scene.name == "child" and "# ---- overlay.toml" not in scene.source
+    assert "[[bc]]" in scene.source and "tube_neohooke" in scene.source and "sector_deg = 180.0" in scene.source

@@ -133,3 +133,17 @@ def test_material_keys_are_swept_in_every_region(tmp_path):
     assert {m.kappa_over_mu for m in scene.materials.values()} == {1000.0} and len(scene.materials) == 5
     assert scene.materials["scl"].stress_scale == 2.0 and scene.materials["inner"].stress_scale == 1.0
     assert scene.materials["inner"].preset  # the base's table is merged into, not replaced
+
+
+def test_overlay_without_sweep_runs_the_bases_as_they_are(tmp_path):
+    """No [[sweep]]: one design, "as_is", per base; [study] overlay: each generated scene extends
+    its base and then the overlay (here the full model of a half-model block-force case)."""
+    from fem.scene import load_scene
+    from studies.sweep import load_spec, write_scenes
+
+    files = write_scenes(load_spec(ROOT / "studies" / "specs" / "buckling.toml"), tmp_path / "out")
+    assert len(files) == 6 and {d for _, _, d in files} == {"as_is"}
+    scene = load_scene(files[("8-14-16_dragon_skin_20", "block", "as_is")])
+    assert scene.geometry["half"] is False and scene.geometry["wf_mm"] == 14.0
+    assert {b.name for b in scene.bcs} == {"clamp", "plate"} and scene.solver.stability_eigenvalues == 2
+    assert "span_z_mm" in {q.name for q in scene.qois}
