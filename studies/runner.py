@@ -17,12 +17,14 @@ import numpy as np
 from fem.launch import run_fem
 
 
-def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool = True) -> dict[str, Any]:
+def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool = True,
+             render: bool = False) -> dict[str, Any]:
     """Run one scene; its record holds the exit code, wall time and, for exit 0 or 3 (a ramp
-    that ended short), the sidecar's status, message, DOFs, iterations and the history."""
+    that ended short), the sidecar's status, message, DOFs, iterations and the history.
+    ``render``: the run also writes its picture (deformed.png, final_state.vtu, view.py)."""
     t0 = time.perf_counter()
-    proc = run_fem("run", str(scene), "--fidelity", fidelity, "--out", str(out), "--quiet", "--no-render",
-                   *([] if fields else ["--no-fields"]), ranks=ranks)
+    proc = run_fem("run", str(scene), "--fidelity", fidelity, "--out", str(out), "--quiet",
+                   *([] if render else ["--no-render"]), *([] if fields else ["--no-fields"]), ranks=ranks)
     rec: dict[str, Any] = {"scene": str(scene), "exit_code": proc.returncode, "wall_s": time.perf_counter() - t0}
     if proc.returncode not in (0, 3):
         lines = proc.stderr.strip().splitlines()
@@ -58,13 +60,14 @@ def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
 
 
 def run_many(jobs: list[tuple[Path, Path]] | list[tuple[Path, Path, str]], fidelity: str = "fast", workers: int = 2,
-             ranks: int = 1, report: Callable[[str], None] = print, fields: bool = True) -> list[dict[str, Any]]:
+             ranks: int = 1, report: Callable[[str], None] = print, fields: bool = True,
+             render: bool = False) -> list[dict[str, Any]]:
     """Run (scene, out) pairs, or (scene, out, fidelity) triples, on ``workers`` local slots;
     records in the order given.  A job whose ``out`` already holds a finished run of the same
     scene text is not run again."""
     def one(job: tuple) -> dict[str, Any]:
         scene, out, *own = job
-        rec = load_record(scene, out) or run_case(scene, out, own[0] if own else fidelity, ranks, fields)
+        rec = load_record(scene, out) or run_case(scene, out, own[0] if own else fidelity, ranks, fields, render)
         report(f"  {out.name}: {rec.get('status', rec.get('error'))} ({rec['wall_s']:.0f} s)")
         return rec
 

@@ -10,6 +10,7 @@ to report::
     fidelity = "fast"                 # a fidelity of the scenes, or one defined in [fidelity]
     # overlay = "full_model.toml"     # optional: a partial scene each generated scene extends
                                       # after its base (e.g. the full model of a half model)
+    # render = true                   # optional: each run writes deformed.png of its last state
 
     [[base]]                          # one family member (e.g. a silicone): a scene per run kind
     label = "dragon_skin_10"
@@ -87,6 +88,7 @@ class Spec:
     add: dict[str, dict[str, Any]] = field(default_factory=dict)
     fidelity_table: dict[str, Any] = field(default_factory=dict)
     overlay: Path | None = None  # a partial scene every generated scene extends after its base
+    render: bool = False  # each run writes its picture of the last state (deformed.png, view.py)
 
     @property
     def kinds(self) -> list[str]:
@@ -126,8 +128,10 @@ def load_spec(path: Path) -> Spec:
     if not isinstance(study, dict) or not isinstance(study.get("name"), str) or not study["name"]:
         raise _fail("spec.study.name", "missing (the study's name: its result folder)")
     for key in study:
-        if key not in ("name", "fidelity", "description", "overlay"):
-            raise _fail(f"spec.study.{key}", "unknown key (expected name, fidelity, description, overlay)")
+        if key not in ("name", "fidelity", "description", "overlay", "render"):
+            raise _fail(f"spec.study.{key}", "unknown key (expected name, fidelity, description, overlay, render)")
+    if not isinstance(study.get("render", False), bool):
+        raise _fail("spec.study.render", f"{study['render']!r} must be true or false")
     overlay = None
     if "overlay" in study:
         overlay = (path.parent / str(study["overlay"])).resolve()
@@ -191,7 +195,7 @@ def load_spec(path: Path) -> Spec:
     if fid and (len(fid) != 1 or not isinstance(next(iter(fid.values())), dict)):
         raise _fail("spec.fidelity", "at most one [fidelity.<name>] table")
     return Spec(study["name"], str(study.get("fidelity", next(iter(fid), "fast"))), str(study.get("description", "")),
-                path, bases, params, designs, reports, add, fid, overlay)
+                path, bases, params, designs, reports, add, fid, overlay, study.get("render", False))
 
 
 def _flatten(where: str, table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -318,7 +322,7 @@ def run_sweep(spec: Spec, out: Path, workers: int = 2) -> tuple[dict[str, Any], 
     jobs = [(path, out / "runs" / path.stem, spec.fidelity) for path in files.values()]
     print(f"{spec.name}: {len(spec.designs)} designs x {len(spec.bases)} bases, run kinds {', '.join(spec.kinds)}: "
           f"{len(jobs)} runs at {spec.fidelity}, {workers} at a time", flush=True)
-    records = dict(zip(files, run_many(jobs, workers=workers, fields=False)))
+    records = dict(zip(files, run_many(jobs, workers=workers, fields=False, render=spec.render)))
     rows = []
     for label in spec.bases:
         for values in spec.designs:
