@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     # Ctrl-C or a job scheduler's SIGTERM: the load ramp ends after the step under way and the
     # converged steps are written as an INCOMPLETE result (exit 128 + signal).  A second signal
     # ends the process at once (its partial folder is removed by the next run on --out).
-    from .solver import INTERRUPT
+    from .stepping import INTERRUPT
 
     def stop(signum: int, frame: object) -> None:
         if INTERRUPT["signal"]:
@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _command(args: argparse.Namespace, rank0: bool) -> int:
-    from .solver import INTERRUPT
+    from .stepping import INTERRUPT
 
     try:
         if args.cmd in ("run", "rerun"):

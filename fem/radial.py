@@ -31,7 +31,8 @@ from materials.energy import strain_energy
 from materials.resolve import ResolvedMaterial
 from scenes import SolverSpec
 
-from .solver import NewtonSolver, ramp
+from .newton import NewtonSolver
+from .stepping import ramp
 
 # The residual of this 1D problem has a round-off floor near 1e-11 relative to its initial
 # value, so convergence is judged on the Newton update (stol) instead.

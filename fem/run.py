@@ -15,14 +15,16 @@ from geometry import GeometryError, create_mesh
 from materials.resolve import resolve_material
 from scenes import EIGENVALUE_COLUMN, PRESSURE_UNITS_TO_MPA, Scene
 
+from .bordered import VolumeControlledNewton
 from .errors import SceneError
+from .newton import MinDetF, NewtonSolver
 from .output import ResultFolder, check_out, command_line, project_version, versions
 from .problem import build_mechanics
 from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation, radial_pressure, reference_radius
 from .scene import builder_names, load_scene
-from .solver import MinDetF, NewtonSolver, VolumeControlledNewton, ramp
 from .stability import StabilityMonitor
+from .stepping import ramp
 from .strain_range import I1barRange
 
 

@@ -217,7 +217,7 @@ class Fiber:
     actuator on the Marechal Dragon Skin 10 never converged its first 0.2 kPa step); the FEM
     therefore solves its first load step with the slack threads given their full stiffness
     (``slack``, a UFL constant: 1 there, 0 otherwise) and then re-solves the same load with
-    slack = 0 from that state (``fem.solver.ramp``): every recorded state is tension-only.
+    slack = 0 from that state (``fem.stepping.ramp``): every recorded state is tension-only.
     A family that also resists compression (``tension_only = False``) is a stiff film on a soft
     substrate: under compressive strain of order (E_substrate / E)^(2/3) it wrinkles, and a
     model with such a film shows the near-singular tangents of that instability; threads and

@@ -139,7 +139,7 @@ def test_a_step_ending_within_rounding_of_a_kink_lands_on_it():
     """The accumulated load parameter can fall 5.55e-17 short of a kink of the path: that state
     counts as on the kink (no zero-length step after it, no extrapolation across it), and the
     next step goes from the kink by dt; a remainder below 1e-9 of the path is taken along."""
-    from fem.solver import next_time, snap_to_breakpoint
+    from fem.stepping import next_time, snap_to_breakpoint
 
     stops = [0.3, 0.7]
     t = 0.1 + 0.1 + 0.1  # 0.30000000000000004: past the kink by rounding

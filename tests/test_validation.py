@@ -82,7 +82,7 @@ def test_a_cut_off_study_resumes_from_its_finished_runs(tmp_path, monkeypatch):
 
     calls = []
 
-    def fake_case(scene, out, fidelity, ranks=1, fields=True):
+    def fake_case(scene, out, fidelity, ranks=1, fields=True, render=False):
         calls.append(out.name)
         rec = fake_run_many([(scene, out)], fidelity)[0]
         out.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,283 @@
+"""The Newton solve: PETSc SNES around the residual and tangent forms of a problem.
+
+``NewtonSolver`` runs full Newton steps unless the scene names a line search.  It halves a trial
+update until det F > 0, and fails a step as soon as the residual grows past its first two values
+(the divergence test).  It may take chord iterations.  ``MinDetF`` is the det F check at the
+quadrature points.  The bordered solve of a volume-controlled cavity (``fem.bordered``) builds on
+it; the load stepping (``fem.stepping``) drives it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import basix
+import numpy as np
+import ufl
+from dolfinx import fem
+from dolfinx.fem import petsc as fpetsc
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from scenes import SolverSpec
+
+from .errors import SceneError
+from .petsc_options import base_petsc_options, unused_petsc_options
+
+_SOLVER_COUNT = [0]
+
+
+def rigid_body_modes(V: fem.FunctionSpace) -> PETSc.NullSpace:
+    """Six rigid-body modes (3 translations, 3 rotations) of a 3D vector space, orthonormalized,
+    the near-nullspace GAMG needs to coarsen elasticity well."""
+    from contextlib import ExitStack
+
+    from dolfinx import la
+
+    index_map, bs = V.dofmap.index_map, V.dofmap.index_map_bs
+    vecs = [la.create_petsc_vector(index_map, bs) for _ in range(6)]
+    with ExitStack() as stack:
+        basis = [np.asarray(stack.enter_context(v.localForm())) for v in vecs]
+        dofs = [V.sub(i).dofmap.list.array for i in range(3)]
+        x = V.tabulate_dof_coordinates()[V.dofmap.list.array]
+        for i in range(3):
+            basis[i][dofs[i]] = 1.0
+        basis[3][dofs[0]], basis[3][dofs[1]] = -x[:, 1], x[:, 0]
+        basis[4][dofs[0]], basis[4][dofs[2]] = x[:, 2], -x[:, 0]
+        basis[5][dofs[2]], basis[5][dofs[1]] = x[:, 1], -x[:, 2]
+    la.orthonormalize(vecs)
+    return PETSc.NullSpace().create(vectors=vecs, comm=V.mesh.comm)
+
+
+@dataclass
+class NewtonResult:
+    converged: bool
+    iterations: int
+    residual_norm: float
+    reason: str
+    linear_iterations: int = 0
+    assemble_s: float = 0.0
+    solve_s: float = 0.0
+
+
+class NewtonSolver:
+    """SNES on the forms (R, dR/du) of u with homogeneous or fixed Dirichlet conditions."""
+
+    def __init__(self, R: ufl.Form, dR: ufl.Form, u: fem.Function, bcs: list, spec: SolverSpec,
+                 jit_params: dict | None = None, min_jacobian: Callable[[fem.Function], float] | None = None,
+                 ) -> None:
+        self.u, self.bcs, self.spec = u, bcs, spec
+        self.min_jacobian = min_jacobian
+        self.cuts = 0
+        self.comm = u.function_space.mesh.comm
+        self.R = fem.form(R, jit_params=jit_params or {})
+        self.dR = fem.form(dR, jit_params=jit_params or {})
+        self.A = fpetsc.create_matrix(self.dR)
+        self.b = fpetsc.create_vector(self.R)
+        self.x = self.u.vector.copy()
+        if spec.linear == "gamg":
+            self.A.setNearNullSpace(rigid_body_modes(u.function_space))
+        self.timers = {"assemble_s": 0.0}
+        self._history: list[float] = []  # ||R_k|| of the current solve
+        self.reused = 0  # chord iterations (factorization reused), over the solver's life
+        self.snes: PETSc.SNES | None = None
+        self._later_checked = False  # MUMPS / multigrid / viewer keys: checked once, after the first solve
+        self.reset()
+
+    def reset(self) -> None:
+        """A fresh SNES/KSP: after a failed step the factorization may hold garbage."""
+        if self.snes is not None:
+            self.snes.destroy()
+        _SOLVER_COUNT[0] += 1
+        # An explicit prefix: without one, options set for "the" solver are silently ignored.
+        prefix = f"spa{_SOLVER_COUNT[0]}_"
+        opts = PETSc.Options()
+        options = base_petsc_options(self.spec)
+        for k, v in options.items():
+            opts[prefix + k] = v
+        snes = PETSc.SNES().create(self.comm)
+        snes.setOptionsPrefix(prefix)
+        snes.setFunction(self._residual, self.b)
+        snes.setJacobian(self._jacobian, self.A)
+        if self.min_jacobian is not None:
+            snes.setLineSearchPreCheck(self._domain_precheck)
+        try:
+            snes.setFromOptions()
+            snes.setConvergenceTest(self._converged)
+            snes.getKSP().setFromOptions()
+        except PETSc.Error as exc:  # e.g. --petsc ksp_type=nonsense (PETSc error 86, unknown type)
+            bad = {k: v for k, v in options.items() if k.endswith("_type")}
+            raise SceneError(f"scene.solver.petsc / --petsc: PETSc refused the solver options (error {exc.ierr}; "
+                             f"types given: {bad})") from None
+        ksp = snes.getKSP()
+        if ksp.getType() == "preonly" and ksp.getPC().getType() not in ("lu", "cholesky"):
+            # one application of an iterative preconditioner is not a linear solve: Newton
+            # would fail at the first step with a useless update
+            raise SceneError(f"scene.solver.petsc / --petsc pc_type={ksp.getPC().getType()}: with ksp_type=preonly "
+                             "the preconditioner is the whole linear solve and must factorize (lu, cholesky); "
+                             "give a Krylov method too, e.g. ksp_type=gmres")
+        # Options of the scene or --petsc that no SNES/KSP/PC read at setup are unknown keys
+        # (typos); MUMPS (mat_), multigrid levels (mg_) and viewers (_view) read theirs later.
+        later = [k for k in self.spec.petsc if k.startswith(("mat_", "mg_")) or k.endswith("_view")]
+        unread = unused_petsc_options(prefix, [k for k in self.spec.petsc if k not in later])
+        if unread:
+            raise SceneError(f"scene.solver.petsc / --petsc {unread[0]}: not an option this solver reads "
+                             f"(SNES {snes.getType()}, KSP {ksp.getType()}, PC {ksp.getPC().getType()})")
+        self._later_options = [] if self._later_checked else later
+        self._pending_options = [prefix + k for k in options]
+        self.snes = snes
+        self.prefix = prefix
+
+    def _release_options(self) -> None:
+        """The options database holds at most 512 entries.  Ours are read by SNES/KSP/PC at
+        setFromOptions and by MUMPS at its first factorization, so after the first solve of a
+        fresh SNES they can go."""
+        opts = PETSc.Options()
+        if self._pending_options and self._later_options:
+            for k in unused_petsc_options(self.prefix, self._later_options):
+                if self.comm.rank == 0:
+                    print(f"warning: scene.solver.petsc / --petsc {k}: PETSc did not read it in the first solve "
+                          "(an unknown key?)", flush=True)
+            self._later_options, self._later_checked = [], True
+        for key in self._pending_options:
+            opts.delValue(key)
+        self._pending_options = []
+
+    def options(self) -> dict[str, Any]:
+        return base_petsc_options(self.spec)
+
+    def _converged(self, snes: PETSc.SNES, it: int, norms: tuple[float, float, float]) -> int:
+        """PETSc's default test (||R_k|| <= max(atol, rtol ||R_0||), or a step ||dx|| < stol ||x||),
+        with the tolerances read from the SNES, so option overrides hold; plus an early failure.
+
+        A step fails as soon as, from the second iteration on, ||R_k|| exceeds both ||R_0|| and
+        ||R_1||: Newton has then left its basin of attraction.  The first iterate may raise
+        the residual (a follower load, the linear step of the first load increment), so it
+        is exempt.  In the monitored bending-actuator runs no step that grew past that bound
+        ever converged, and stopping there saves most of the max_it iterations of a failed step.
+        """
+        xnorm, ynorm, fnorm = norms
+        rtol, atol, stol, _ = snes.getTolerances()
+        reason = PETSc.SNES.ConvergedReason
+        if it == 0:
+            self._history = [fnorm]
+            return reason.CONVERGED_FNORM_ABS if fnorm <= atol else reason.ITERATING
+        self._history.append(fnorm)
+        if fnorm <= atol:
+            return reason.CONVERGED_FNORM_ABS
+        if fnorm <= rtol * self._history[0]:
+            return reason.CONVERGED_FNORM_RELATIVE
+        if ynorm < stol * xnorm:
+            return reason.CONVERGED_SNORM_RELATIVE
+        if it >= 2 and fnorm > max(self._history[0], self._history[1]):
+            return reason.DIVERGED_DTOL
+        return reason.ITERATING
+
+    def _domain_precheck(self, x: PETSc.Vec, y: PETSc.Vec) -> bool:
+        """Halve the Newton update y (x_new = x - y) until det F > 0 at every quadrature point.
+
+        Evaluating det F is several times cheaper than assembling a residual, and it keeps
+        NaNs out of the residual and out of the next factorization altogether.
+        """
+        changed = False
+        for _ in range(30):
+            x.copy(self.u.vector)
+            self.u.vector.axpy(-1.0, y)
+            self.u.x.scatter_forward()
+            if self.min_jacobian(self.u) > 0.0:
+                break
+            y.scale(0.5)
+            self.cuts += 1
+            changed = True
+        self._sync(x)
+        return changed
+
+    def _sync(self, x: PETSc.Vec) -> None:
+        x.copy(self.u.vector)
+        self.u.x.scatter_forward()
+
+    def _residual(self, snes: PETSc.SNES, x: PETSc.Vec, b: PETSc.Vec) -> None:
+        t0 = time.perf_counter()
+        self._sync(x)
+        with b.localForm() as bl:
+            bl.set(0.0)
+        fpetsc.assemble_vector(b, self.R)
+        fpetsc.apply_lifting(b, [self.dR], bcs=[self.bcs], x0=[x], scale=-1.0)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        fpetsc.set_bc(b, self.bcs, x, -1.0)
+        self.timers["assemble_s"] += time.perf_counter() - t0
+
+    def _jacobian(self, snes: PETSc.SNES, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat) -> None:
+        h = self._history
+        if snes is not None and len(h) >= 3 and h[-1] <= self.spec.jacobian_reuse_ratio * min(h[0], h[-2]):
+            # Chord step: an untouched matrix keeps PETSc's factorization.  Near the solution
+            # the tangent changes little, so the contraction stays linear and fast, and the
+            # convergence test still judges the true residual.
+            self.reused += 1
+            return
+        t0 = time.perf_counter()
+        self._sync(x)
+        A.zeroEntries()
+        fpetsc.assemble_matrix(A, self.dR, self.bcs)
+        A.assemble()
+        self.timers["assemble_s"] += time.perf_counter() - t0
+
+    def residual_norm(self) -> float:
+        """||R(u)|| at the current u (inf if not finite)."""
+        self.u.vector.copy(self.x)
+        self._residual(self.snes, self.x, self.b)
+        n = self.b.norm()
+        return n if math.isfinite(n) else math.inf
+
+    def solve(self) -> NewtonResult:
+        assert self.snes is not None
+        self.timers["assemble_s"] = 0.0
+        if not math.isfinite(self.residual_norm()):
+            return NewtonResult(False, 0, math.inf, "non-finite residual at the initial guess")
+        self.u.vector.copy(self.x)
+        t0 = time.perf_counter()
+        try:
+            self.snes.solve(None, self.x)
+        except PETSc.Error as exc:  # a factorization error (e.g. a singular pivot)
+            self._release_options()
+            self.reset()
+            return NewtonResult(False, self.snes.getIterationNumber(), math.inf, f"PETSc error {exc.ierr}")
+        wall = time.perf_counter() - t0
+        self._release_options()
+        reason = self.snes.getConvergedReason()
+        its = self.snes.getIterationNumber()
+        fnorm = self.snes.getFunctionNorm()
+        self._sync(self.x)
+        ok = reason > 0 and math.isfinite(fnorm)
+        return NewtonResult(ok, its, fnorm if math.isfinite(fnorm) else math.inf, _reason(reason),
+                            self.snes.getLinearSolveIterations(), self.timers["assemble_s"],
+                            wall - self.timers["assemble_s"])
+
+
+
+def _reason(code: int) -> str:
+    names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
+    return names.get(code, str(code)).lower()
+
+
+class MinDetF:
+    """Smallest det F = det(I + grad u) over the quadrature points of every cell (all ranks),
+    compiled once for a given u."""
+
+    def __init__(self, u: fem.Function, degree: int) -> None:
+        mesh = u.function_space.mesh
+        pts, _ = basix.make_quadrature(basix.CellType.tetrahedron, degree)
+        self.expr = fem.Expression(ufl.det(ufl.Identity(3) + ufl.grad(u)), pts)
+        self.cells = np.arange(mesh.topology.index_map(3).size_local, dtype=np.int32)
+        self.comm = mesh.comm
+
+    def __call__(self, u: fem.Function | None = None) -> float:
+        vals = self.expr.eval(self.cells)
+        local = float(np.min(vals)) if vals.size else math.inf
+        return self.comm.allreduce(local, op=MPI.MIN)
+
+
