@@ -1,6 +1,8 @@
 """A parameter sweep as data: a study spec (TOML) over scenes, no Python needed.
 
     python -m studies.sweep studies/specs/fiber_wall.toml [--workers 2] [--out results/<name>]
+    python -m studies.sweep SPEC --count        the number of runs (a job array's size)
+    python -m studies.sweep SPEC --task I       run number I only (one task of a job array)
 
 The spec names the scenes each design extends, the geometry values to sweep and the numbers
 to report::
@@ -47,6 +49,7 @@ import argparse
 import itertools
 import json
 import math
+import os
 import shutil
 import sys
 import tomllib
@@ -89,6 +92,10 @@ class Spec:
     fidelity_table: dict[str, Any] = field(default_factory=dict)
     overlay: Path | None = None  # a partial scene every generated scene extends after its base
     render: bool = False  # each run writes its picture of the last state (deformed.png, view.py)
+
+    @property
+    def runs(self) -> int:
+        return len(self.designs) * sum(len(scenes) for scenes in self.bases.values())
 
     @property
     def kinds(self) -> list[str]:
@@ -287,7 +294,12 @@ def _write_scenes(spec: Spec, folder: Path, files: dict, load_scene) -> None:
                 for name, table in spec.fidelity_table.items():
                     lines += ["", f"[fidelity.{name}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
                 path = folder / f"{label}_{kind}_{did}.toml"
-                path.write_text("\n".join(lines) + "\n")
+                text = "\n".join(lines) + "\n"
+                if not path.exists() or path.read_text() != text:
+                    # atomically: the tasks of a job array write the same files at once
+                    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+                    tmp.write_text(text)
+                    os.replace(tmp, path)
                 files[(label, kind, did)] = path
                 try:
                     load_scene(path).fidelity(spec.fidelity)
@@ -313,6 +325,18 @@ def report_value(rep: Report, steps: list[dict[str, Any]], params: dict[str, flo
         return float(max(s[rep.quantity] for s in steps))
     level = (params or {})[rep.at_value] if isinstance(rep.at_value, str) else rep.at_value
     return value_at(steps, rep.at_qoi, level, rep.quantity)
+
+
+def run_task(spec: Spec, out: Path, task: int) -> dict[str, Any]:
+    """Run the sweep's run number ``task`` (0-based, in the order of ``--count``) alone: one task
+    of a job array.  A later ``run_sweep`` on the same ``out`` finds it finished."""
+    if not 0 <= task < spec.runs:  # before anything is written
+        raise SceneError(f"--task {task}: the sweep has runs 0..{spec.runs - 1}")
+    paths = list(write_scenes(spec, out).values())
+    rec = run_many([(paths[task], out / "runs" / paths[task].stem, spec.fidelity)], workers=1, fields=False,
+                   render=spec.render)[0]
+    return {"task": task, "run": paths[task].stem, "status": rec.get("status", rec.get("error")),
+            "message": rec.get("message", ""), "wall_s": rec["wall_s"]}
 
 
 def run_sweep(spec: Spec, out: Path, workers: int = 2) -> tuple[dict[str, Any], dict[tuple[str, str, str], dict]]:
@@ -354,10 +378,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("spec", type=Path)
     ap.add_argument("--workers", type=int, default=2, help="scenes run at once, one MPI rank each")
     ap.add_argument("--out", type=Path, default=None, help="default results/<study name>")
+    ap.add_argument("--count", action="store_true", help="print the number of runs and exit (a job array's size)")
+    ap.add_argument("--task", type=int, default=None,
+                    help="run only run number TASK (0-based; e.g. $SLURM_ARRAY_TASK_ID); a later run without "
+                         "--task finds the finished runs and writes the summary")
     args = ap.parse_args(argv)
     try:
         spec = load_spec(args.spec)
-        summary, _ = run_sweep(spec, args.out or Path("results") / spec.name, args.workers)
+        out = args.out or Path("results") / spec.name
+        if args.count:
+            print(spec.runs)
+            return 0
+        if args.task is not None:
+            print(json.dumps(run_task(spec, out, args.task)))
+            return 0
+        summary, _ = run_sweep(spec, out, args.workers)
     except SceneError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -38,3 +38,25 @@ def test_bad_input_under_mpi_is_one_line(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("error: ") == 1
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.mpi
+def test_four_and_eight_ranks_agree_with_one(tmp_path):
+    """The ring (2,979 DOFs, 396 cells) on 1, 4 and 8 ranks, more ranks than cores: the same
+    steps, radii and tangent eigenvalues to 1e-6, and the same critical pressure."""
+    runs, crit = {}, {}
+    for ranks in (1, 4, 8):
+        out = tmp_path / f"np{ranks}"
+        proc = cli("run", "cases/ring_external.toml", "--out", str(out), "--no-render", "--quiet", ranks=ranks)
+        assert proc.returncode == 0, proc.stderr
+        runs[ranks] = json.loads((out / "history.json").read_text())["steps"]
+        side = json.loads((out / "sidecar.json").read_text())
+        assert side["ranks"] == ranks
+        crit[ranks] = side["stability"]["critical_points"][0]["t"]
+    scale = max(abs(r["tangent_eigenvalue_min_MPa_mm2"]) for r in runs[1])
+    for ranks in (4, 8):
+        assert len(runs[ranks]) == len(runs[1])
+        for a, b in zip(runs[1], runs[ranks]):
+            assert a["inner_radius_mm"] == pytest.approx(b["inner_radius_mm"], rel=1e-6)
+            assert abs(a["tangent_eigenvalue_min_MPa_mm2"] - b["tangent_eigenvalue_min_MPa_mm2"]) < 1e-6 * scale
+        assert crit[ranks] == pytest.approx(crit[1], rel=1e-6)

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# One scene on N MPI ranks (one node or several):
+#   sbatch --nodes=1 --ntasks=8 cluster/scene.sbatch cases/cuff/cuffA_sylgard184.toml accurate
+# The result folder is results/<scene name>-<fidelity> under the checkout (or set OUT).
+# A cut-off run keeps its converged steps (<folder>.incomplete); resubmit to run it again.
+#SBATCH --job-name=spa-fem-scene
+#SBATCH --nodes=1
+#SBATCH --ntasks=4
+#SBATCH --cpus-per-task=1
+#SBATCH --mem-per-cpu=4G
+#SBATCH --time=04:00:00
+#SBATCH --output=slurm-%x-%j.out
+set -euo pipefail
+scene=${1:?usage: sbatch cluster/scene.sbatch SCENE.toml [FIDELITY]}
+fidelity=${2:-fast}
+cd "${SLURM_SUBMIT_DIR:-.}"
+export OMP_NUM_THREADS=1  # one thread per rank: MUMPS' BLAS must not oversubscribe the cores
+args=(run "$scene" --fidelity "$fidelity" --no-render)
+if [[ -n "${OUT:-}" ]]; then args+=(--out "$OUT"); fi
+srun .venv/bin/python -m fem "${args[@]}"
