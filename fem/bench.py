@@ -5,7 +5,9 @@ include start-up and JIT as a user sees them; the per-phase split is in each sid
 its record goes to ``results/bench/core.json``:
     scene, fidelity, ranks, dofs, wall_s, solve_s, newton_iterations, steps, error_rel.
 error_rel is the largest relative error of the inner radius against the 1D radial solution
-of the same energy over all load steps.
+of the same energy over all load steps.  ``results/bench/stability.json``: what following the
+tangent's eigenvalues costs against plain load stepping on the same scenes, run in the same
+invocation (``stability_cost``).
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ from pathlib import Path
 from .launch import run_fem
 
 SCENES = ["tube_neohooke", "tube_yeoh", "tube_fiber", "sphere_neohooke"]
+# The stability monitor's cost: each scene with [solver] stability_eigenvalues = 0 (the baseline,
+# plain load stepping) and = 2, in the same invocation; the same steps, so the ratio is like for like.
+STABILITY_SCENES = ["tube_neohooke", "sphere_volume", "sphere_pressure_limit"]
 BOUNDS = {"fast": 5e-3, "accurate": 5e-4}  # the solver-core issue's tube bounds
 
 
@@ -40,6 +45,35 @@ def run_one(scene: str, fidelity: str, ranks: int, out: Path) -> dict:
     }
 
 
+def stability_cost(out: Path) -> list[dict]:
+    """results/bench/stability.json: wall and solve time of each STABILITY_SCENES scene without
+    and with the tangent's eigenvalues (fem.stability), on 1 rank, and their ratio."""
+    rows = []
+    for scene in STABILITY_SCENES:
+        rec: dict = {"scene": scene, "fidelity": "fast", "ranks": 1}
+        for n in (0, 2):
+            variant = out / "scenes" / f"{scene}-eig{n}.toml"
+            variant.parent.mkdir(parents=True, exist_ok=True)
+            variant.write_text(f'[scene]\nextends = "{(Path("cases") / f"{scene}.toml").resolve()}"\n'
+                               f'name = "{scene}-eig{n}"\n[solver]\nstability_eigenvalues = {n}\n')
+            run = out / "runs" / f"{scene}-eig{n}"
+            proc = run_fem("run", str(variant), "--out", str(run), "--no-render", "--no-fields", "--quiet")
+            if proc.returncode not in (0, 3):
+                rec[f"eig{n}"] = {"status": "failed", "message": (proc.stderr.strip().splitlines() or ["?"])[-1]}
+                continue
+            side = json.loads((run / "sidecar.json").read_text())
+            rec[f"eig{n}"] = {"status": side["status"], "steps": side["steps"], "dofs": side["mesh"]["dofs"],
+                              "wall_s": round(side["wall_s"]["total_s"], 3),
+                              "solve_s": round(side["wall_s"]["solve_s"], 3),
+                              "eigen_s": round((side.get("stability") or {}).get("eigen_s", 0.0), 3)}
+        if all("solve_s" in rec.get(k, {}) for k in ("eig0", "eig2")):
+            rec["solve_ratio"] = round(rec["eig2"]["solve_s"] / rec["eig0"]["solve_s"], 3)
+            rec["same_steps"] = rec["eig2"]["steps"] == rec["eig0"]["steps"]
+        print(json.dumps(rec), flush=True)
+        rows.append(rec)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m fem.bench")
     ap.add_argument("--np", type=int, default=2, help="the parallel rank count besides 1")
@@ -58,6 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     tmp.write_text(json.dumps(records, indent=1))
     tmp.rename(args.out / "core.json")
     print(f"wrote {args.out / 'core.json'}")
+    if args.scenes == SCENES:
+        cost = stability_cost(args.out / "stability")
+        (args.out / "stability.json").write_text(json.dumps(cost, indent=1))
+        print(f"wrote {args.out / 'stability.json'}")
     return 0 if all(r["status"] == "completed" and r["within_bound"] for r in records) else 1
 
 
