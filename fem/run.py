@@ -15,7 +15,7 @@ from geometry import GeometryError, create_mesh
 from materials.resolve import resolve_material
 from scenes import EIGENVALUE_COLUMN, PRESSURE_UNITS_TO_MPA, Scene
 
-from .bordered import VolumeControlledNewton
+from .bordered import ArcLengthNewton, VolumeControlledNewton
 from .errors import SceneError
 from .newton import MinDetF, NewtonSolver
 from .output import ResultFolder, check_out, command_line, project_version, versions
@@ -24,7 +24,7 @@ from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation, radial_pressure, reference_radius
 from .scene import builder_names, load_scene
 from .stability import StabilityMonitor
-from .stepping import ramp
+from .stepping import arc_length, ramp
 from .strain_range import I1barRange
 
 
@@ -98,7 +98,11 @@ def run_scene(
     folder = ResultFolder(final_out, comm)
     try:
         min_j = MinDetF(mech.u, fid.quadrature_degree)
-        if mech.volume_control is not None:
+        arc = scene.solver.continuation == "arc_length"
+        if arc:
+            solver = ArcLengthNewton(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, mech.set_load, scene.t_end,
+                                     min_jacobian=min_j)
+        elif mech.volume_control is not None:
             solver = VolumeControlledNewton(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, mech.volume_control,
                                             min_jacobian=min_j)
         else:
@@ -134,11 +138,17 @@ def run_scene(
         def should_stop(values: dict[str, float]) -> str | None:
             return next((m for st in scene.stop if (m := st.reached(values[st.qoi]))), None)
 
-        breaks = tuple(t for p in scene.pressures for t, _ in p.points)
-        result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
-                      on_converged, should_stop, None if quiet else (lambda m: _say(comm, False, m)),
-                      min_jacobian=min_j, easy_iterations=scene.solver.easy_iterations, breakpoints=breaks,
-                      slack=mech.slack, describe=scene.describe)
+        say = None if quiet else (lambda m: _say(comm, False, m))
+        if arc:
+            result = arc_length(solver, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max, on_converged,
+                                should_stop, say, min_jacobian=min_j, easy_iterations=scene.solver.easy_iterations,
+                                describe=scene.describe)
+        else:
+            breaks = tuple(t for p in scene.pressures for t, _ in p.points)
+            result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
+                          on_converged, should_stop, say, min_jacobian=min_j,
+                          easy_iterations=scene.solver.easy_iterations, breakpoints=breaks, slack=mech.slack,
+                          describe=scene.describe)
         t_solve = time.perf_counter()
         if monitor is not None and not result.completed and (why_short := monitor.near_singular(scene.describe)):
             result = dataclasses.replace(result, message=f"{result.message}; {why_short}")
@@ -166,7 +176,14 @@ def run_scene(
             shape = "tube" if ref.kind == "radial_tube" else "sphere"
             A, B = scene.geometry["inner_radius_mm"], scene.geometry["outer_radius_mm"]
             vc = mech.volume_control
-            if vc is None:  # pressure given: compare the inner radius
+            if arc:  # the path may pass the pressure maximum: the exact pressure at the FEM's radius
+                exact = radial_pressure(mat, A, B, [r[ref.qoi] for r in rows], shape, ref.n_elements)
+                p_max = max(abs(e) for e in exact)
+                for r, ps, e in zip(rows, p_history, exact):
+                    r["reference_pressure_MPa"] = float(e)
+                    r["error_rel"] = abs(ps[0] - e) / p_max  # relative to the largest pressure of the run
+                units.update(reference_pressure_MPa="MPa")
+            elif vc is None:  # pressure given: compare the inner radius
                 exact = radial_inflation(mat, A, B, [ps[0] for ps in p_history], shape, ref.n_elements)
                 for r, e in zip(rows, exact):
                     ok = math.isfinite(e)  # no exact state above the exact pressure maximum

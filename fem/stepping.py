@@ -14,6 +14,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from mpi4py import MPI
 
@@ -175,3 +176,98 @@ def ramp(
                    f"below dt_min={dt_min:g}; last converged {describe(t)}")
             return RampResult(steps, False, False, msg, t, fails, total_its)
     return RampResult(steps, True, False, "completed", t, fails, total_its)
+
+
+def arc_length(
+    solver: Any,
+    lam_end: float,
+    dt_initial: float,
+    dt_min: float,
+    dt_max: float,
+    on_converged: Callable[[float], dict[str, float]] = lambda t: {},
+    should_stop: Callable[[dict[str, float]], str | None] = lambda v: None,
+    progress: Callable[[str], None] | None = None,
+    min_jacobian: Callable[[], float] | None = None,
+    easy_iterations: int = 5,
+    describe: Callable[[float], str] = lambda t: f"t={t:.6g}",
+    max_steps: int = 2000,
+) -> RampResult:
+    """Follow the path by arc length (``fem.bordered.ArcLengthNewton``) from lam = 0 until lam
+    reaches lam_end, a stop criterion holds, or the step falls below dt_min.
+
+    The step is an arc length ds = dt S, S = lam_end sqrt(2) |du_t| the length of the path if it
+    were linear with the reference tangent du_t, so the fidelity's dt keeps its meaning (the
+    fraction of the load path a step covers while the response is linear).  It grows by 1.5x
+    after easy solves and halves after a failure.  A step whose predictor passes lam_end is
+    replaced by a load-controlled Newton solve at lam_end from the tangent's interpolation, so
+    the path ends exactly on its end load.  The records' t is lam, the load parameter reached.
+    """
+    from .newton import NewtonSolver
+
+    u = solver.u
+    _, nt = solver.tangent()
+    solver.psi2 = nt
+    S = lam_end * math.sqrt(2.0 * nt)
+    if not (math.isfinite(S) and S > 0.0):
+        return RampResult([], False, False, "arc length: the reference tangent has no load response (f = 0)",
+                          0.0, 0, 0)
+    dt = dt_initial
+    steps: list[StepRecord] = []
+    fails = total_its = 0
+    comm = u.function_space.mesh.comm
+    while len(steps) < max_steps:
+        signum = comm.allreduce(INTERRUPT["signal"], op=MPI.MAX)
+        if signum:
+            msg = (f"interrupted by signal {signum} after {len(steps)} converged steps; last converged "
+                   f"{describe(solver.lam_n)}")
+            return RampResult(steps, False, False, msg, solver.lam_n, fails, total_its)
+        t0 = time.perf_counter()
+        lam_from = solver.lam_n
+        solver.predict(dt * S)
+        landing = solver.lam > lam_end
+        if landing:  # the last step: load control onto lam_end, from the tangent's interpolation
+            w = (lam_end - lam_from) / solver.dlam_p
+            solver.u_n.copy(u.vector)
+            u.vector.axpy(w, solver.du_p)
+            u.x.scatter_forward()
+            solver.lam = lam_end
+            solver.set_load(lam_end)
+            res = NewtonSolver.solve(solver)
+        else:
+            res = solver.solve()
+        total_its += res.iterations
+        jmin = (min_jacobian() if min_jacobian else 1.0) if res.converged else -math.inf
+        if res.converged and jmin > 0.0:
+            solver.accept()
+            values = on_converged(solver.lam)
+            rec = StepRecord(len(steps) + 1, solver.lam, solver.lam - lam_from, res.iterations, res.residual_norm,
+                             time.perf_counter() - t0, res.assemble_s, res.solve_s, values, jmin)
+            steps.append(rec)
+            if progress:
+                shown = ", ".join(f"{k}={v:.6g}" for k, v in values.items())
+                progress(f"step {rec.step:3d}  {describe(solver.lam)}  ds={dt:.3g}  newton={res.iterations:2d}  "
+                         f"|R|={res.residual_norm:.2e}  {rec.wall_s:.2f}s  {shown}")
+            if landing:
+                return RampResult(steps, True, False, "completed", solver.lam, fails, total_its)
+            if res.iterations <= easy_iterations:
+                dt = min(dt * 1.5, dt_max)
+            reason = should_stop(values)
+            if reason:
+                return RampResult(steps, True, True, reason, solver.lam, fails, total_its)
+            if solver.lam < 0.0:
+                return RampResult(steps, False, False, f"arc length: the path returned below zero load "
+                                  f"({describe(solver.lam)})", solver.lam, fails, total_its)
+            continue
+        fails += 1
+        why = res.reason if not res.converged else f"det F = {jmin:.3g} <= 0 at a quadrature point"
+        if progress:
+            progress(f"  arc-length step from {describe(lam_from)} failed ({why}, {res.iterations} its); "
+                     "halving ds")
+        solver.restore()
+        dt *= 0.5
+        if dt < dt_min:
+            msg = (f"no convergence: the arc-length step from {describe(lam_from)} failed ({why}) with ds below "
+                   f"dt_min={dt_min:g} of the reference arc length; last converged {describe(lam_from)}")
+            return RampResult(steps, False, False, msg, lam_from, fails, total_its)
+    return RampResult(steps, False, False, f"arc length: {max_steps} steps without reaching the end load; last "
+                      f"converged {describe(solver.lam_n)}", solver.lam_n, fails, total_its)

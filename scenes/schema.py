@@ -173,6 +173,11 @@ class SolverSpec:
     # The tangent's eigenvalues nearest zero computed after every converged step (fem.stability:
     # where the lowest crosses zero a limit or bifurcation point is recorded); 0 = none.
     stability_eigenvalues: int = 0
+    # How the path is followed: "load" steps the load parameter t (fem.stepping.ramp);
+    # "arc_length" steps the arc length in (u, t) and solves for t (fem.stepping.arc_length,
+    # fem.bordered.ArcLengthNewton), which passes limit points of the load.  A volume-controlled
+    # cavity is its own bordered strategy and keeps "load".
+    continuation: str = "load"
     petsc: dict[str, Any] = field(default_factory=dict)
 
 

@@ -1,6 +1,7 @@
 """Structural stability along a load path (fem.stability): the tangent's lowest eigenvalue
 crosses zero at the critical loads of closed forms, and is classified by the mode's alignment
-with the load vector (bifurcation: orthogonal; limit point: not)."""
+with the load vector (bifurcation: orthogonal; limit point: not).  Arc-length continuation
+(fem.bordered.ArcLengthNewton) passes a limit point of the load."""
 
 import json
 import math
@@ -92,3 +93,38 @@ def test_sphere_pressure_maximum_is_a_limit_point(tmp_path):
     assert pc.status == "incomplete" and pc.message.startswith("no convergence")
     assert "critical point of the structure" in pc.message
     assert pc.steps[-1]["pressure_kPa"] <= p[i] * 1.002
+
+    def arc(d):
+        on(d)
+        d["solver"]["continuation"] = "arc_length"
+        d["stop"] = [{"qoi": "inner_radius_mm", "above": 21.0}]
+
+    # Arc length on the same pressure path passes the maximum and follows the falling branch:
+    # within the fast bound (5e-3 of the largest pressure) of the exact pressure at the FEM's
+    # radius (measured 4.6e-3 at r = 21 mm, as volume control's 4.8e-3), the same maximum as
+    # volume control (measured 81.306 / 81.305 kPa), and a limit point where it peaks
+    al = run(variant("sphere_pressure_limit", arc), tmp_path, "al")
+    assert al.status == "stopped", al.message
+    pa = np.array([r["pressure_kPa"] for r in al.steps])
+    j = int(pa.argmax())
+    assert 0 < j < len(pa) - 1 and pa[-1] < pa[j] - 2.0
+    assert al.error_rel < 5e-3
+    assert pa[j] == pytest.approx(p[i], rel=1e-3)
+    (c,) = _critical(al)
+    # the eigenvalue changes sign between the peak step and a neighbour (1-based step numbers);
+    # t, the load parameter, is not monotone there, so the step says where, not t
+    assert c["kind"] == "limit" and c["step"] in (j + 1, j + 2)
+
+
+@pytest.mark.slow
+def test_arc_length_lands_on_the_end_load(tmp_path):
+    """A path without a limit point: arc length ends exactly on the last load (a load-controlled
+    landing step) and stays within the tube's fast bound against the radial solution."""
+    def arc(d):
+        d.setdefault("solver", {})["continuation"] = "arc_length"
+
+    s = run(variant("tube_neohooke", arc), tmp_path)
+    assert s.status == "completed", s.message
+    assert s.steps[-1]["pressure_kPa"] == pytest.approx(45.0, rel=1e-12)
+    assert s.error_rel < 5e-3
+    assert all(b["t"] > a["t"] for a, b in zip(s.steps, s.steps[1:]))

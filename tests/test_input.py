@@ -152,6 +152,8 @@ SOLVER = {
     "easy_above_max": (tube(lambda t: t + "\n[solver]\nmax_it = 4\neasy_iterations = 6\n"), [],
                        "scene.solver.easy_iterations"),
     "bad_linear": (tube(lambda t: t + '\n[solver]\nlinear = "cholmod"\n'), [], "scene.solver.linear"),
+    "unknown_continuation": (tube(lambda t: t + '\n[solver]\ncontinuation = "spline"\n'), [],
+                             "scene.solver.continuation: 'spline' must be 'load' or 'arc_length'"),
     "too_many_eigenvalues": (tube(lambda t: t + "\n[solver]\nstability_eigenvalues = 50\n"), [],
                              "scene.solver.stability_eigenvalues: 50 must be in 0..20"),
     "eigenvalue_stop_without_stability": (

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from conftest import cli
+from conftest import ROOT, cli
 
 
 @pytest.mark.mpi
@@ -60,3 +60,23 @@ def test_four_and_eight_ranks_agree_with_one(tmp_path):
             assert a["inner_radius_mm"] == pytest.approx(b["inner_radius_mm"], rel=1e-6)
             assert abs(a["tangent_eigenvalue_min_MPa_mm2"] - b["tangent_eigenvalue_min_MPa_mm2"]) < 1e-6 * scale
         assert crit[ranks] == pytest.approx(crit[1], rel=1e-6)
+
+
+@pytest.mark.mpi
+def test_arc_length_one_and_two_ranks_agree(tmp_path):
+    """Arc length through the sphere's pressure maximum on 1 and 2 ranks: the same steps,
+    loads and radii to 1e-6."""
+    scene = tmp_path / "arc.toml"
+    scene.write_text('[scene]\nextends = "' + str(ROOT / "cases" / "sphere_pressure_limit.toml") + '"\n'
+                     'name = "arc"\n[solver]\ncontinuation = "arc_length"\n'
+                     '[[stop]]\nqoi = "inner_radius_mm"\nabove = 18.7\n')
+    runs = {}
+    for ranks in (1, 2):
+        out = tmp_path / f"np{ranks}"
+        proc = cli("run", str(scene), "--out", str(out), "--no-render", "--no-fields", "--quiet", ranks=ranks)
+        assert proc.returncode == 0, proc.stderr
+        runs[ranks] = json.loads((out / "history.json").read_text())["steps"]
+    assert len(runs[1]) == len(runs[2]) and max(r["pressure_kPa"] for r in runs[1]) > runs[1][-1]["pressure_kPa"]
+    for a, b in zip(runs[1], runs[2]):
+        assert a["t"] == pytest.approx(b["t"], rel=1e-6)
+        assert a["inner_radius_mm"] == pytest.approx(b["inner_radius_mm"], rel=1e-6)

@@ -52,3 +52,15 @@ def test_several_bases_merge_left_to_right(tmp_path):
     assert [b.surfaces for b in scene.bcs] == [("bottom", "top"), ("sym_y",)]  # the overlay's list
     assert scene.name == "child" and "# ---- overlay.toml" not in scene.source
     assert "[[bc]]" in scene.source and "tube_neohooke" in scene.source and "sector_deg = 180.0" in scene.source
+
+
+def test_arc_length_refuses_a_volume_controlled_cavity(tmp_path):
+    import pytest
+
+    from scenes import SceneError, load_scene
+
+    child = tmp_path / "arc.toml"
+    child.write_text(f'[scene]\nextends = "{ROOT / "cases" / "sphere_volume.toml"}"\n[solver]\n'
+                     'continuation = "arc_length"\n')
+    with pytest.raises(SceneError, match=r"^scene.solver.continuation: 'arc_length' follows a prescribed"):
+        load_scene(child)
