@@ -32,9 +32,13 @@ from mpi4py import MPI
 from petsc4py import PETSc
 from slepc4py import SLEPc
 
-# |phi . f| / (|phi| |f|) below this: the mode is orthogonal to the load, a bifurcation
-# (a perfect structure gives round-off; its mesh, a few 1e-3 at most)
-BIFURCATION_ALIGNMENT = 0.05
+# |phi . f| / (|phi| |f|) below this: the mode is orthogonal to the load, a bifurcation.
+# Measured: bifurcations 3e-12 (ring), 4e-6 and 3e-5 (the column's mesh imperfection at 2 and
+# 1.4 mm); limit points 0.28 (the sphere, mode and load both radial everywhere) and 6.3e-3 (the
+# EcoFlex 8-10-16 block force, a load on the cavity against a mode of the whole body).  The
+# cosine is small for a limit point whose load acts on a small part of the body, so the bound
+# sits between the two groups, not near 1.
+BIFURCATION_ALIGNMENT = 1e-3
 
 
 @dataclass
