@@ -76,7 +76,7 @@ design: setup
 
 # Lateral buckling under block force, the six configurations on the full model: results/buckling/.
 buckling: setup
-	$(PYTHON) -m studies.sweep studies/specs/buckling.toml --workers $(NP)
+	$(PYTHON) -m studies.buckling --workers $(NP)
 
 # What kappa/mu (1e2, 1e3, 1e4) does to P2: the tube against its radial solution, p180: results/locking/.
 locking: setup

@@ -147,3 +147,24 @@ def test_overlay_without_sweep_runs_the_bases_as_they_are(tmp_path):
     assert scene.geometry["half"] is False and scene.geometry["wf_mm"] == 14.0
     assert {b.name for b in scene.bcs} == {"clamp", "plate"} and scene.solver.stability_eigenvalues == 2
     assert "span_z_mm" in {q.name for q in scene.qois}
+
+
+def test_buckling_summary_reads_the_sweep_and_the_run_folders(tmp_path):
+    """studies.buckling.summarize: the buckling pressure is the sweep's span report, the run's
+    critical points come from its sidecar (kept in <folder>.incomplete for a run that ended
+    short), and a configuration that never reaches the span has None."""
+    from studies.buckling import summarize
+
+    side = {"stability": {"critical_points": [{"t": 0.5, "kind": "limit"}]}}
+    (tmp_path / "runs" / "a.incomplete").mkdir(parents=True)
+    (tmp_path / "runs" / "a.incomplete" / "sidecar.json").write_text(json.dumps(side))
+    run = {"status": "incomplete", "message": "no convergence", "wall_s": 1.0, "dofs": 10, "newton_iterations": 3}
+    sweep = {"designs": [
+        {"base": "A", "p_buckle_kPa": 42.8, "F_buckle_N": 0.69, "F_max_N": 0.7, "p_end_kPa": 42.9,
+         "lateral_end_mm": 4.9, "runs": {"block": {**run, "scene": "scenes/a.toml"}}},
+        {"base": "B", "p_buckle_kPa": None, "F_buckle_N": None, "F_max_N": 5.6, "p_end_kPa": 257.0,
+         "lateral_end_mm": 0.0, "runs": {"block": {**run, "status": "completed", "scene": "scenes/b.toml"}}}]}
+    a, b = summarize(sweep, tmp_path)
+    assert a["buckling_pressure_kPa"] == 42.8 and a["critical_points"] == [{"t": 0.5, "kind": "limit"}]
+    assert a["picture"].endswith("a.incomplete/deformed.png")
+    assert b["buckling_pressure_kPa"] is None and b["critical_points"] == [] and b["picture"] is None
