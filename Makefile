@@ -2,7 +2,7 @@
 # Both run `setup` first, which installs what is missing and is a no-op afterwards.
 
 PYTHON   := .venv/bin/python
-DEB_PKGS := python3-dolfinx python3-gmsh python3-mpi4py python3-petsc4py python3-venv openmpi-bin \
+DEB_PKGS := python3-dolfinx python3-gmsh python3-mpi4py python3-petsc4py python3-slepc4py python3-venv openmpi-bin \
             libopenblas0-pthread python3-scipy paraview xvfb
 CASE     ?= bending/8-10-16_dragon_skin_10_free
 FIDELITY ?= fast
