@@ -52,6 +52,21 @@ SLACK_CONTINUATION = (1.0, 0.1, 0.01, 0.0)
 INTERRUPT: dict[str, int] = {"signal": 0}
 
 
+def _converged(steps: list[StepRecord], t: float, dt: float, res: Any, t0: float, jmin: float,
+               on_converged: Callable[[float], dict[str, float]], progress: Callable[[str], None] | None,
+               describe: Callable[[float], str], step_size: str) -> dict[str, float]:
+    """Record a converged step (its QoIs from ``on_converged``) and say it; returns the QoIs."""
+    values = on_converged(t)
+    rec = StepRecord(len(steps) + 1, t, dt, res.iterations, res.residual_norm, time.perf_counter() - t0,
+                     res.assemble_s, res.solve_s, values, jmin)
+    steps.append(rec)
+    if progress:
+        shown = ", ".join(f"{k}={v:.6g}" for k, v in values.items())
+        progress(f"step {rec.step:3d}  {describe(t)}  {step_size}  newton={res.iterations:2d}  "
+                 f"|R|={res.residual_norm:.2e}  {rec.wall_s:.2f}s  {shown}")
+    return values
+
+
 def next_time(t: float, dt: float, span: float, t_end: float, stops: list[float]) -> float:
     """The end of the next step from t: dt (a fraction of the path) later, but never past the
     next breakpoint or t_end; a remainder below 1e-9 of the path is taken along."""
@@ -143,14 +158,8 @@ def ramp(
         total_its += res.iterations
         jmin = (min_jacobian() if min_jacobian else 1.0) if res.converged else -math.inf
         if res.converged and jmin > 0.0:
-            values = on_converged(t_new)
-            rec = StepRecord(len(steps) + 1, t_new, t_new - t, res.iterations, res.residual_norm,
-                             time.perf_counter() - t0, res.assemble_s, res.solve_s, values, jmin)
-            steps.append(rec)
-            if progress:
-                shown = ", ".join(f"{k}={v:.6g}" for k, v in values.items())
-                progress(f"step {rec.step:3d}  {describe(t_new)}  dt={rec.dt:.3g}  newton={res.iterations:2d}  "
-                         f"|R|={res.residual_norm:.2e}  {rec.wall_s:.2f}s  {shown}")
+            values = _converged(steps, t_new, t_new - t, res, t0, jmin, on_converged, progress, describe,
+                                f"dt={t_new - t:.3g}")
             u_n.copy(u_nm1)
             u.vector.copy(u_n)
             # The load path has a kink at a breakpoint: do not extrapolate across it.
@@ -239,14 +248,8 @@ def arc_length(
         jmin = (min_jacobian() if min_jacobian else 1.0) if res.converged else -math.inf
         if res.converged and jmin > 0.0:
             solver.accept()
-            values = on_converged(solver.lam)
-            rec = StepRecord(len(steps) + 1, solver.lam, solver.lam - lam_from, res.iterations, res.residual_norm,
-                             time.perf_counter() - t0, res.assemble_s, res.solve_s, values, jmin)
-            steps.append(rec)
-            if progress:
-                shown = ", ".join(f"{k}={v:.6g}" for k, v in values.items())
-                progress(f"step {rec.step:3d}  {describe(solver.lam)}  ds={dt:.3g}  newton={res.iterations:2d}  "
-                         f"|R|={res.residual_norm:.2e}  {rec.wall_s:.2f}s  {shown}")
+            values = _converged(steps, solver.lam, solver.lam - lam_from, res, t0, jmin, on_converged, progress,
+                                describe, f"ds={dt:.3g}")
             if landing:
                 return RampResult(steps, True, False, "completed", solver.lam, fails, total_its)
             if res.iterations <= easy_iterations:
