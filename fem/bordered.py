@@ -18,7 +18,7 @@ from petsc4py import PETSc
 
 from scenes import SolverSpec
 
-from .newton import NewtonResult, NewtonSolver
+from .newton import NewtonResult, NewtonSolver, assemble_free
 
 
 class BorderedNewton(NewtonSolver):
@@ -43,8 +43,7 @@ class BorderedNewton(NewtonSolver):
                  min_jacobian: Callable[[fem.Function], float] | None = None) -> None:
         self.ksp: PETSc.KSP | None = None
         super().__init__(R, dR, u, bcs, spec, min_jacobian=min_jacobian)
-        if not hasattr(self, "r"):
-            self.r = self.b.duplicate()
+        self.r = self.b.duplicate()  # dR/dq, the load vector of the unknown
 
     def reset(self) -> None:
         """A fresh SNES (its KSP/LU does the two solves)."""
@@ -133,7 +132,6 @@ class VolumeControlledNewton(BorderedNewton):
                  min_jacobian: Callable[[fem.Function], float] | None = None) -> None:
         self.control = control
         self.p_converged = float(control.p.value)
-        self.r = fpetsc.create_vector(control.dR_dp)
         self.c = fpetsc.create_vector(control.dvolume)
         super().__init__(R, dR, u, bcs, spec, min_jacobian=min_jacobian)
 
@@ -143,12 +141,7 @@ class VolumeControlledNewton(BorderedNewton):
         self.control.p.value = self.p_converged
 
     def _vector(self, vec: PETSc.Vec, form: Any) -> PETSc.Vec:
-        with vec.localForm() as loc:
-            loc.set(0.0)
-        fpetsc.assemble_vector(vec, form)
-        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        fpetsc.set_bc(vec, self.bcs, scale=0.0)  # no load and no constraint row at fixed dofs
-        return vec
+        return assemble_free(vec, form, self.bcs)  # no load and no constraint row at fixed dofs
 
     def _volume(self) -> float:
         return self.comm.allreduce(fem.assemble_scalar(self.control.volume), op=MPI.SUM)
@@ -221,11 +214,15 @@ class ArcLengthNewton(BorderedNewton):
         self.ksp.solve(self.r, du_t)
         return du_t, du_t.dot(du_t)
 
+    def start(self) -> float:
+        """At the reference state: psi^2 = |du_t|^2, which is returned."""
+        du_t, self.psi2 = self.tangent()
+        du_t.destroy()
+        return self.psi2
+
     def predict(self, ds: float) -> None:
         """Set the predictor of arc length ds from the converged state and move (u, lam) to it."""
         du_t, nt = self.tangent()
-        if self.psi2 == 0.0:
-            self.psi2 = nt
         sign = 1.0 if self.du_prev.dot(du_t) + self.psi2 * self.dlam_prev >= 0.0 else -1.0
         self.ds = ds
         self.dlam_p = sign * ds / math.sqrt(nt + self.psi2)

@@ -264,6 +264,17 @@ def _reason(code: int) -> str:
     return names.get(code, str(code)).lower()
 
 
+def assemble_free(vec: PETSc.Vec, form: Any, bcs: list) -> PETSc.Vec:
+    """Assemble a vector form into ``vec`` with zero entries at the (homogeneous) Dirichlet
+    dofs: a load vector, or a residual difference, on the free dofs only."""
+    with vec.localForm() as loc:
+        loc.set(0.0)
+    fpetsc.assemble_vector(vec, form)
+    vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    fpetsc.set_bc(vec, bcs, scale=0.0)
+    return vec
+
+
 class MinDetF:
     """Smallest det F = det(I + grad u) over the quadrature points of every cell (all ranks),
     compiled once for a given u."""

@@ -83,10 +83,7 @@ def _span(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
     n = mech.V.dofmap.index_map.size_local
     X = mech.V.tabulate_dof_coordinates()[:n, i]
     nodes = np.arange(n)
-    if spec.regions:
-        unknown = [r for r in spec.regions if r not in mech.cell_names]
-        if unknown:
-            raise SceneError(f"{where}.regions: no region '{unknown[0]}' (geometry has {', '.join(mech.cell_names)})")
+    if spec.regions:  # their names were checked before meshing (fem.scene.check_scene)
         cells = np.hstack([mech.cell_tags.find(mech.cell_names[r]) for r in spec.regions])
         dofs = np.unique(mech.V.dofmap.list.array.reshape(-1, mech.V.dofmap.dof_layout.num_dofs)[cells].ravel())
         nodes = dofs[dofs < n]

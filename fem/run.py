@@ -176,22 +176,17 @@ def run_scene(
             shape = "tube" if ref.kind == "radial_tube" else "sphere"
             A, B = scene.geometry["inner_radius_mm"], scene.geometry["outer_radius_mm"]
             vc = mech.volume_control
-            if arc:  # the path may pass the pressure maximum: the exact pressure at the FEM's radius
-                exact = radial_pressure(mat, A, B, [r[ref.qoi] for r in rows], shape, ref.n_elements)
-                p_max = max(abs(e) for e in exact)
-                for r, ps, e in zip(rows, p_history, exact):
-                    r["reference_pressure_MPa"] = float(e)
-                    r["error_rel"] = abs(ps[0] - e) / p_max  # relative to the largest pressure of the run
-                units.update(reference_pressure_MPa="MPa")
-            elif vc is None:  # pressure given: compare the inner radius
+            if vc is None and not arc:  # pressure given: compare the inner radius
                 exact = radial_inflation(mat, A, B, [ps[0] for ps in p_history], shape, ref.n_elements)
                 for r, e in zip(rows, exact):
                     ok = math.isfinite(e)  # no exact state above the exact pressure maximum
                     r[f"reference_{ref.qoi}"] = float(e) if ok else None
                     r["error_rel"] = abs(r[ref.qoi] - e) / abs(e) if ok else None
                 units[f"reference_{ref.qoi}"] = units.get(ref.qoi, "")
-            else:  # volume given: the radius that encloses it, and compare the pressure it needs
-                radii = [reference_radius(shape, vc.spec, vc.V0_mm3, r["t"], A) for r in rows]
+            else:  # compare the pressure the exact solution needs at a radius: the one that encloses the
+                # prescribed volume, or under arc length (which may pass the pressure maximum) the FEM's own
+                radii = ([r[ref.qoi] for r in rows] if arc else
+                         [reference_radius(shape, vc.spec, vc.V0_mm3, r["t"], A) for r in rows])
                 exact = radial_pressure(mat, A, B, radii, shape, ref.n_elements)
                 p_max = max(abs(e) for e in exact)
                 for r, ps, e, ra in zip(rows, p_history, exact, radii):

@@ -32,6 +32,8 @@ from mpi4py import MPI
 from petsc4py import PETSc
 from slepc4py import SLEPc
 
+from .newton import assemble_free
+
 # |phi . f| / (|phi| |f|) below this: the mode is orthogonal to the load, a bifurcation.
 # Measured: bifurcations 3e-12 (ring), 4e-6 and 3e-5 (the column's mesh imperfection at 2 and
 # 1.4 mm); limit points 0.28 (the sphere, mode and load both radial everywhere) and 6.3e-3 (the
@@ -82,7 +84,7 @@ class StabilityMonitor:
         w, v = ufl.TrialFunction(V), ufl.TestFunction(V)
         self.M = fpetsc.assemble_matrix(fem.form(ufl.inner(w, v) * ufl.dx), self.bcs, diagonal=0.0)
         self.M.assemble()
-        self.phi, self._prev = self.K.createVecRight(), self.K.createVecRight()
+        self._prev = self.K.createVecRight()
         self._f, self._r = fpetsc.create_vector(self.R), fpetsc.create_vector(self.R)
         self._dR_dp = fem.form(self.dR_dp) if self.dR_dp is not None else None
         self._mode = fem.Function(V)
@@ -123,22 +125,15 @@ class StabilityMonitor:
                                f"(reason {self.eps.getConvergedReason()})")
         return sorted(found, key=lambda p: p[0])
 
-    def _assemble(self, vec: PETSc.Vec, form: Any) -> None:
-        with vec.localForm() as loc:
-            loc.set(0.0)
-        fpetsc.assemble_vector(vec, form)
-        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        fpetsc.set_bc(vec, self.bcs, x0=self.u.vector, scale=-1.0)
-
     def _load_alignment(self, t: float, phi: PETSc.Vec) -> float:
         """|phi . f| / (|phi| |f|) with f = dR/dp (volume control) or f = (R(u; t + h) - R(u; t)) / h,
         h = 1e-6 of the path (a step's state: the residual's Dirichlet rows are those of u)."""
         if self._dR_dp is not None:
-            self._assemble(self._f, self._dR_dp)
+            assemble_free(self._f, self._dR_dp, self.bcs)
         else:
             for t_i, vec in ((t + 1e-6 * self.span, self._f), (t, self._r)):
                 self.set_load(t_i)
-                self._assemble(vec, self.R)
+                assemble_free(vec, self.R, self.bcs)
             self.set_load(t)
             self._f.axpy(-1.0, self._r)
         nf, nphi = self._f.norm(), phi.norm()

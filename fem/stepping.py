@@ -18,6 +18,7 @@ from typing import Any
 
 from mpi4py import MPI
 
+from .bordered import ArcLengthNewton
 from .newton import NewtonSolver
 
 
@@ -188,7 +189,7 @@ def ramp(
 
 
 def arc_length(
-    solver: Any,
+    solver: ArcLengthNewton,
     lam_end: float,
     dt_initial: float,
     dt_min: float,
@@ -211,12 +212,8 @@ def arc_length(
     replaced by a load-controlled Newton solve at lam_end from the tangent's interpolation, so
     the path ends exactly on its end load.  The records' t is lam, the load parameter reached.
     """
-    from .newton import NewtonSolver
-
     u = solver.u
-    _, nt = solver.tangent()
-    solver.psi2 = nt
-    S = lam_end * math.sqrt(2.0 * nt)
+    S = lam_end * math.sqrt(2.0 * solver.start())
     if not (math.isfinite(S) and S > 0.0):
         return RampResult([], False, False, "arc length: the reference tangent has no load response (f = 0)",
                           0.0, 0, 0)
