@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .runner import result_dir
 from .sweep import load_spec, run_sweep
 
 SPEC = Path(__file__).with_name("specs") / "buckling.toml"
@@ -27,17 +28,15 @@ def summarize(sweep: dict[str, Any], out: Path) -> list[dict[str, Any]]:
     rows = []
     for d in sweep["designs"]:
         run = d["runs"]["block"]
-        folder = out / "runs" / Path(run["scene"]).stem
-        side_file = next((f / "sidecar.json" for f in (folder, folder.with_name(folder.name + ".incomplete"))
-                          if (f / "sidecar.json").exists()), None)
-        side = json.loads(side_file.read_text()) if side_file else {}
+        side_file = result_dir(out / "runs" / Path(run["scene"]).stem) / "sidecar.json"
+        side = json.loads(side_file.read_text()) if side_file.exists() else {}
         rows.append({"configuration": d["base"], "buckling_pressure_kPa": d.get("p_buckle_kPa"),
                      "block_force_at_buckling_N": d.get("F_buckle_N"), "block_force_max_N": d.get("F_max_N"),
                      "end_pressure_kPa": d.get("p_end_kPa"), "lateral_tip_at_end_mm": d.get("lateral_end_mm"),
                      "status": run["status"], "message": run["message"], "wall_s": run["wall_s"],
                      "dofs": run["dofs"], "newton_iterations": run["newton_iterations"],
                      "critical_points": (side.get("stability") or {}).get("critical_points", []),
-                     "picture": str(side_file.parent / "deformed.png") if side_file else None})
+                     "picture": str(side_file.parent / "deformed.png") if side else None})
     return rows
 
 

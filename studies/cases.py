@@ -73,9 +73,7 @@ def key_number(case: str, steps: list[dict[str, Any]]) -> float | None:
     if how == "max":
         return float(y.max())
     if how == "critical":
-        w = [s[EIGENVALUE_COLUMN] for s in steps]
-        i = next((i for i in range(1, len(w)) if w[i - 1] > 0.0 >= w[i]), None)
-        return None if i is None else float(y[i - 1] + (y[i] - y[i - 1]) * w[i - 1] / (w[i - 1] - w[i]))
+        return crossing(y, -np.array([s[EIGENVALUE_COLUMN] for s in steps], dtype=float), 0.0)
     return crossing(*curve({"history": steps}, "tip_angle_deg"), 180.0)
 
 

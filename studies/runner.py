@@ -39,11 +39,17 @@ def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool
     return rec
 
 
+def result_dir(out: Path) -> Path:
+    """Where a run into ``out`` keeps its result: ``out``, or ``<out>.incomplete`` for a run that
+    ended short beside an earlier complete one (``out`` if neither holds a sidecar)."""
+    return next((f for f in (out, out.with_name(out.name + ".incomplete")) if (f / "sidecar.json").exists()), out)
+
+
 def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
     """The record of an earlier run of this very scene text into ``out``, or into
     ``<out>.incomplete`` where a run that ended short is kept (a study that was cut off resumes
     from its finished runs), or None."""
-    out = next((f for f in (out, out.with_name(out.name + ".incomplete")) if (f / "sidecar.json").exists()), out)
+    out = result_dir(out)
     try:
         side = json.loads((out / "sidecar.json").read_text())
         text = Path(scene).read_text()
