@@ -74,7 +74,9 @@ cuff: setup
 design: setup
 	$(PYTHON) -m studies.design --workers $(NP)
 
-# Lateral buckling under block force, the six configurations on the full model: results/buckling/.
+# Lateral buckling under block force, the six configurations: the bifurcation by the half model's
+# antisymmetric tangent eigenvalues (results/buckling/summary.json); --full continues past it on
+# the full model seeded with that mode (python -m studies.buckling --full [--only LABEL]).
 buckling: setup
 	$(PYTHON) -m studies.buckling --workers $(NP)
 

@@ -245,6 +245,13 @@ class ResultFolder:
         with io.XDMFFile(self.comm, str(self.path / f"{name}.xdmf"), "w") as xdmf:
             xdmf.write_mesh(mesh)
             xdmf.write_function(out)
+        # the nodal values with their points, gathered: what a scene's [imperfection] reads
+        V = phi.function_space
+        n = V.dofmap.index_map.size_local
+        X = self.comm.gather(V.tabulate_dof_coordinates()[:n], root=0)
+        values = self.comm.gather(phi.x.array.reshape(-1, 3)[:n], root=0)
+        if self.comm.rank == 0:
+            np.savez(self.path / f"{name}.npz", X_mm=np.concatenate(X), phi=np.concatenate(values))
         return f"{name}.xdmf"
 
     def write_json(self, name: str, data: dict[str, Any]) -> None:

@@ -106,6 +106,26 @@ class Mechanics:
     # step (materials.laws.Fiber), None when the scene has no tension-only fibers
     slack: fem.Constant | None = None
 
+    def antisymmetric_bcs(self, name: str) -> list:
+        """The Dirichlet conditions of the modes antisymmetric about the mirror plane of [[bc]] ``name``.
+
+        With Q the reflection on the plane (normal n), a field of the whole body is antisymmetric if
+        Q u(Q X) = -u(X).  On the plane (Q X = X) its in-plane components vanish and u . n is free:
+        the complement of the symmetric half model's u . n = 0.  The whole body's tangent at a
+        symmetric state commutes with the reflection, so its eigenmodes split into symmetric and
+        antisymmetric ones; the latter are those of the half model under these conditions (the
+        other conditions unchanged), with the same eigenvalues (both Rayleigh quotients halve)."""
+        spec = next(b for b in self.scene.bcs if b.name == name)
+        bcs = [fem.dirichletbc(PETSc.ScalarType(0.0), dofs, self.V.sub(COMPONENTS[comp]))
+               for (bc, comp), dofs in self.bc_dofs.items() if bc != name]
+        fdim = self.mesh.topology.dim - 1
+        facets = np.concatenate([self.facet_tags.find(self.facet_names[s]) for s in spec.surfaces])
+        for comp, i in COMPONENTS.items():
+            if comp not in spec.fix:
+                sub = self.V.sub(i)
+                bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), fem.locate_dofs_topological(sub, fdim, facets), sub))
+        return bcs
+
     def set_load(self, t: float) -> None:
         """Prescribed pressures take their value at t; a volume-controlled cavity its target
         volume (its pressure is solved for)."""

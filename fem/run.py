@@ -13,10 +13,11 @@ from mpi4py import MPI
 
 from geometry import GeometryError, create_mesh
 from materials.resolve import resolve_material
-from scenes import EIGENVALUE_COLUMN, PRESSURE_UNITS_TO_MPA, Scene
+from scenes import ANTISYMMETRIC_EIGENVALUE_COLUMN, EIGENVALUE_COLUMN, PRESSURE_UNITS_TO_MPA, Scene
 
 from .bordered import ArcLengthNewton, VolumeControlledNewton
 from .errors import SceneError
+from .imperfection import apply_imperfection
 from .newton import MinDetF, NewtonSolver
 from .output import ResultFolder, check_out, command_line, project_version, versions
 from .problem import build_mechanics
@@ -80,6 +81,11 @@ def run_scene(
                                          comm, say=None if quiet else (lambda m: _say(comm, False, m)))
     except GeometryError as exc:  # name the fidelity whose mesh size it is
         raise GeometryError(str(exc).replace("fidelity.", f"scene.fidelity.{fid_name}.", 1)) from None
+    imperfection = None
+    if scene.imperfection is not None:  # before any form sees the reference geometry
+        imperfection = apply_imperfection(mesh, scene.imperfection, Path(scene.path).parent if scene.path else Path())
+        _say(comm, quiet, f"imperfection: {scene.imperfection.amplitude_mm:g} mm x the mode of "
+                          f"{scene.imperfection.mode}")
     t_mesh = time.perf_counter()
     _say(comm, quiet, f"setting up: forms of {len(scene.materials)} region(s), {len(scene.pressures)} load(s), "
                       f"{len(scene.qois)} QoI(s) (compiled on first use, then cached)")
@@ -109,13 +115,21 @@ def run_scene(
             solver = NewtonSolver(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, min_jacobian=min_j)
         if fields or render:
             folder.open_fields(mech, xdmf=fields)
-        monitor = None
+        # the tangent's eigenvalues per history column: the model as meshed, and with
+        # stability_antisymmetric_bc the modes antisymmetric about that mirror plane
+        monitors: dict[str, StabilityMonitor] = {}
         if scene.solver.stability_eigenvalues:
             # volume control: the eigenvalues are those of the displacement block, i.e. of the
             # pressure-controlled tangent; their zero is the pressure's extremum on the path
             vc = mech.volume_control
-            monitor = StabilityMonitor(solver.dR, solver.R, mech.u, mech.bcs, scene.solver.stability_eigenvalues,
-                                       mech.set_load, scene.t_end, dR_dp=vc.dR_dp if vc is not None else None)
+            sets = {EIGENVALUE_COLUMN: mech.bcs}
+            if scene.solver.stability_antisymmetric_bc:
+                sets[ANTISYMMETRIC_EIGENVALUE_COLUMN] = mech.antisymmetric_bcs(scene.solver.stability_antisymmetric_bc)
+            for column, bcs in sets.items():
+                monitors[column] = StabilityMonitor(solver.dR, solver.R, mech.u, bcs,
+                                                    scene.solver.stability_eigenvalues, mech.set_load, scene.t_end,
+                                                    dR_dp=vc.dR_dp if vc is not None else None,
+                                                    antisymmetric=column == ANTISYMMETRIC_EIGENVALUE_COLUMN)
         t_setup = time.perf_counter()
 
         p_history: list[list[float]] = []  # every load's pressure (MPa) at each converged step
@@ -126,13 +140,15 @@ def run_scene(
             if fields:
                 folder.write_fields(scene.time_value(t))
             values = {k: f() for k, f in qois.items()}
-            if monitor is not None:
+            for column, monitor in monitors.items():
                 found = len(monitor.critical)
-                values[EIGENVALUE_COLUMN] = monitor.update(t, len(p_history))
+                values[column] = monitor.update(t, len(p_history))
                 if len(monitor.critical) > found:
                     c = monitor.critical[-1]
-                    _say(comm, quiet, f"  {c.kind} point: the tangent's lowest eigenvalue crosses zero at "
-                                      f"{scene.describe(c.t)} (mode . load = {c.load_alignment:.2g})")
+                    which = "" if column == EIGENVALUE_COLUMN else " (antisymmetric modes)"
+                    align = "" if c.load_alignment is None else f" (mode . load = {c.load_alignment:.2g})"
+                    _say(comm, quiet, f"  {c.kind} point: the tangent's lowest eigenvalue{which} crosses zero at "
+                                      f"{scene.describe(c.t)}{align}")
             return values
 
         def should_stop(values: dict[str, float]) -> str | None:
@@ -150,7 +166,9 @@ def run_scene(
                           easy_iterations=scene.solver.easy_iterations, breakpoints=breaks, slack=mech.slack,
                           describe=scene.describe)
         t_solve = time.perf_counter()
-        if monitor is not None and not result.completed and (why_short := monitor.near_singular(scene.describe)):
+        why_short = "" if result.completed else next(
+            (w for m in monitors.values() if (w := m.near_singular(scene.describe))), "")
+        if why_short:
             result = dataclasses.replace(result, message=f"{result.message}; {why_short}")
         for line in strain_range.warnings():
             _say(comm, False, line)
@@ -169,7 +187,7 @@ def run_scene(
                  "linear_solve_s": "s", **{f"p{i}_{p.unit}": p.unit for i, p in enumerate(scene.pressures)},
                  **{f"added_volume{i}_mL": "mL" for i, p in enumerate(scene.pressures) if p.control == "volume"},
                  **{q.name: q.unit or _unit_from_name(q.name) for q in scene.qois},
-                 **({EIGENVALUE_COLUMN: "MPa/mm^2"} if monitor is not None else {})}
+                 **{column: "MPa/mm^2" for column in monitors}}
         error_rel = None
         if ref is not None and rows:
             mat = materials[next(iter(materials))]
@@ -207,10 +225,15 @@ def run_scene(
                 "linear_solve_s": sum(s.solve_s for s in result.steps)}
         folder.write_history(rows, units)
         stability = None
-        if monitor is not None:
+        for column, monitor in monitors.items():
+            tag = "" if column == EIGENVALUE_COLUMN else "antisym_"
             for k, c in enumerate(monitor.critical):
-                c.mode_file = folder.write_mode(f"critical_mode_{k + 1}", monitor.mode_function(k, mech.V))
-            stability = monitor.record(scene.describe)
+                c.mode_file = folder.write_mode(f"critical_mode_{tag}{k + 1}", monitor.mode_function(k, mech.V))
+            if column == EIGENVALUE_COLUMN:
+                stability = monitor.record(scene.describe)
+            else:  # the modes antisymmetric about the mirror plane: shown by their half, as meshed
+                stability["antisymmetric"] = {"about_bc": scene.solver.stability_antisymmetric_bc,
+                                              "column": column, **monitor.record(scene.describe)}
         if mech.contact is not None and rows:
             folder.write_contact_field(mech)
         for name, q in qois.items():
@@ -229,7 +252,7 @@ def run_scene(
             "ranks": comm.size, "versions": versions(), "wall_s": wall,
             "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),
-            "error_rel_max": error_rel, "stability": stability,
+            "error_rel_max": error_rel, "stability": stability, "imperfection": imperfection,
             "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
             "fields_time_axis": scene.time_axis(), "view": {"mirror": list(mirror)},
         })

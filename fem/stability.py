@@ -48,7 +48,10 @@ class CriticalPoint:
     t: float  # load parameter where the lowest eigenvalue crosses zero (linear in t between the steps)
     step: int  # the first converged step past it
     kind: str  # "limit" | "bifurcation"
-    load_alignment: float  # |phi . f| / (|phi| |f|) of the mode at the step nearer the crossing
+    # |phi . f| / (|phi| |f|) of the mode at the step nearer the crossing; None for a mode
+    # antisymmetric about a mirror plane (a bifurcation by symmetry: on the whole body a symmetric
+    # load is orthogonal to it, on the half model the product does not show that)
+    load_alignment: float | None
     eigenvalues_MPa_mm2: tuple[float, float]  # the lowest eigenvalue on either side
     # int phi dX / int |phi| dX: a mode symmetric about a symmetry plane of the body has no
     # mean component normal to it; a sideways (lateral) mode has one
@@ -72,6 +75,8 @@ class StabilityMonitor:
     # eigenvalues are then those of the displacement block, the pressure-controlled tangent,
     # whose zero is the pressure's extremum along the volume path), or None: dR/dt by differences
     dR_dp: Any = None
+    # the bcs are those of the modes antisymmetric about a mirror plane (Mechanics.antisymmetric_bcs)
+    antisymmetric: bool = False
     history: list[tuple[float, float]] = field(default_factory=list)  # (t, lowest eigenvalue)
     critical: list[CriticalPoint] = field(default_factory=list)
     eigen_s: float = 0.0
@@ -157,8 +162,8 @@ class StabilityMonitor:
             t_prev = self.history[-1][0]
             t_c = t_prev + (t - t_prev) * prev / (prev - value)
             near_vec, near_t = (self._prev, t_prev) if abs(prev) < abs(value) else (vec, t)
-            align = self._load_alignment(near_t, near_vec)
-            kind = "bifurcation" if align < BIFURCATION_ALIGNMENT else "limit"
+            align = None if self.antisymmetric else self._load_alignment(near_t, near_vec)
+            kind = "bifurcation" if align is None or align < BIFURCATION_ALIGNMENT else "limit"
             self.modes[len(self.critical)] = near_vec.copy()
             self.critical.append(CriticalPoint(t_c, step, kind, align, (prev, value), self._mean_direction(near_vec)))
         vec.copy(self._prev)

@@ -10,6 +10,7 @@ from pathlib import Path
 from .errors import SceneError
 from .load import load_scene_data, scene_from_dict
 from .schema import (
+    ANTISYMMETRIC_EIGENVALUE_COLUMN,
     COMPONENTS,
     EIGENVALUE_COLUMN,
     PRESSURE_UNITS_TO_MPA,
@@ -17,6 +18,7 @@ from .schema import (
     ContactSpec,
     FiberSpec,
     Fidelity,
+    ImperfectionSpec,
     MaterialSpec,
     PressureSpec,
     QoISpec,
@@ -26,8 +28,8 @@ from .schema import (
     StopSpec,
 )
 
-__all__ = ["COMPONENTS", "EIGENVALUE_COLUMN", "PRESSURE_UNITS_TO_MPA",
-           "BCSpec", "ContactSpec", "FiberSpec", "Fidelity", "MaterialSpec",
+__all__ = ["ANTISYMMETRIC_EIGENVALUE_COLUMN", "COMPONENTS", "EIGENVALUE_COLUMN", "PRESSURE_UNITS_TO_MPA",
+           "BCSpec", "ContactSpec", "FiberSpec", "Fidelity", "ImperfectionSpec", "MaterialSpec",
            "PressureSpec", "QoISpec", "ReferenceSpec", "Scene", "SceneError", "SolverSpec", "StopSpec",
            "load_scene", "load_scene_data", "scene_from_dict"]
 

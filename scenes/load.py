@@ -16,12 +16,14 @@ from typing import Any
 
 from .errors import SceneError
 from .schema import (
+    ANTISYMMETRIC_EIGENVALUE_COLUMN,
     COMPONENTS,
     EIGENVALUE_COLUMN,
     PRESSURE_UNITS_TO_MPA,
     BCSpec,
     ContactSpec,
     Fidelity,
+    ImperfectionSpec,
     PressureSpec,
     QoISpec,
     ReferenceSpec,
@@ -106,7 +108,7 @@ def _merge(base: dict[str, Any], over: dict[str, Any], append: set[str] = frozen
 
 
 _TOP = {"scene", "geometry", "materials", "pressure", "bc", "fidelity", "solver", "qoi", "gravity", "reference", "stop",
-        "contact"}
+        "contact", "imperfection"}
 
 
 def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> Scene:
@@ -196,6 +198,16 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         fail("scene.solver.continuation", f"'{solver.continuation}' must be 'load' or 'arc_length'")
     if not 0 <= solver.stability_eigenvalues <= 20:
         fail("scene.solver.stability_eigenvalues", f"{solver.stability_eigenvalues} must be in 0..20")
+    if solver.stability_antisymmetric_bc:
+        where = "scene.solver.stability_antisymmetric_bc"
+        mirror = [bc for bc in bcs if bc.name == solver.stability_antisymmetric_bc]
+        if not solver.stability_eigenvalues:
+            fail(where, "needs stability_eigenvalues > 0 (the eigenvalues it follows)")
+        if len(mirror) != 1:
+            fail(where, f"'{solver.stability_antisymmetric_bc}' must name one [[bc]] "
+                        f"({', '.join(bc.name for bc in bcs if bc.name) or 'no bc has a name'})")
+        if mirror[0].line or len(mirror[0].fix) != 1:
+            fail(where, f"[[bc]] '{mirror[0].name}' is not a mirror plane: it must fix one component on surfaces")
     if not 0.0 <= solver.jacobian_reuse_ratio < 1.0:
         fail("scene.solver.jacobian_reuse_ratio", f"{solver.jacobian_reuse_ratio} must be in [0, 1)")
     qois = tuple(build_table(f"scene.qoi[{i}]", QoISpec, q) for i, q in enumerate(data.get("qoi", [])))
@@ -229,7 +241,12 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         fail("scene.pressure", "the scene has no load (give a [[pressure]] or [gravity])")
     if contact is not None:
         contact.check("scene.contact")
-    qnames = {q.name for q in qois} | ({EIGENVALUE_COLUMN} if solver.stability_eigenvalues else set())
+    imperfection = None
+    if "imperfection" in data:
+        imperfection = build_table("scene.imperfection", ImperfectionSpec, data["imperfection"])
+        imperfection.check("scene.imperfection")
+    qnames = ({q.name for q in qois} | ({EIGENVALUE_COLUMN} if solver.stability_eigenvalues else set())
+              | ({ANTISYMMETRIC_EIGENVALUE_COLUMN} if solver.stability_antisymmetric_bc else set()))
     checks = [("scene.reference.qoi", reference)] + [(f"scene.stop[{i}].qoi", s) for i, s in enumerate(stop)]
     for where, q in checks:
         if q is not None and q.qoi not in qnames:
@@ -251,6 +268,7 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         reference=reference,
         stop=stop,
         contact=contact,
+        imperfection=imperfection,
         source=source,
         path=path,
         time_unit=time_unit,

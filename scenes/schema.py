@@ -27,6 +27,8 @@ COMPONENTS = {"x": 0, "y": 1, "z": 2}
 # The history column of the tangent's lowest eigenvalue ([solver] stability_eigenvalues > 0),
 # which a [[stop]] may name like a QoI.
 EIGENVALUE_COLUMN = "tangent_eigenvalue_min_MPa_mm2"
+# ... and that of the modes antisymmetric about a mirror plane ([solver] stability_antisymmetric_bc).
+ANTISYMMETRIC_EIGENVALUE_COLUMN = "tangent_eigenvalue_min_antisym_MPa_mm2"
 
 
 def fail(where: str, msg: str) -> typing.NoReturn:
@@ -173,6 +175,11 @@ class SolverSpec:
     # The tangent's eigenvalues nearest zero computed after every converged step (fem.stability:
     # where the lowest crosses zero a limit or bifurcation point is recorded); 0 = none.
     stability_eigenvalues: int = 0
+    # The name of a [[bc]] that is a mirror plane of the model (a half model's symmetry: one
+    # fixed component, the plane's normal).  The eigenvalues are then also followed for the
+    # modes antisymmetric about it, which the symmetric half model cannot show (its fixed
+    # component freed, the other two fixed on the plane): sideways buckling at half-model cost.
+    stability_antisymmetric_bc: str = ""
     # How the path is followed: "load" steps the load parameter t (fem.stepping.ramp);
     # "arc_length" steps the arc length in (u, t) and solves for t (fem.stepping.arc_length,
     # fem.bordered.ArcLengthNewton), which passes limit points of the load.  A volume-controlled
@@ -233,6 +240,31 @@ class ContactSpec:
 
 
 @dataclass(frozen=True)
+class ImperfectionSpec:
+    """A geometric imperfection: the reference geometry moved by ``amplitude_mm`` times a mode
+    shape scaled to a largest nodal length of 1 (fem.imperfection).  ``mode`` is the .npz a run
+    writes beside each critical mode (relative paths from the scene file's folder).  A mode of a
+    half model is extended to the whole body by ``mirror`` (the axis normal to its symmetry
+    plane) with its ``parity``: an antisymmetric mode (a sideways bifurcation) has Q phi(Q X) =
+    -phi(X), a symmetric one Q phi(Q X) = phi(X), Q the reflection."""
+
+    mode: str
+    amplitude_mm: float
+    mirror: str = ""
+    parity: str = "antisymmetric"
+
+    def check(self, where: str) -> None:
+        if not self.mode.endswith(".npz"):
+            fail(f"{where}.mode", f"'{self.mode}' must be a mode's .npz (written beside critical_mode_*.xdmf)")
+        if not (math.isfinite(self.amplitude_mm) and self.amplitude_mm > 0.0):
+            fail(f"{where}.amplitude_mm", f"{self.amplitude_mm} must be a positive length in mm")
+        if self.mirror and self.mirror not in COMPONENTS:
+            fail(f"{where}.mirror", f"'{self.mirror}' is not one of x, y, z (or '' for none)")
+        if self.parity not in ("antisymmetric", "symmetric"):
+            fail(f"{where}.parity", f"'{self.parity}' must be 'antisymmetric' or 'symmetric'")
+
+
+@dataclass(frozen=True)
 class Scene:
     name: str
     description: str
@@ -249,6 +281,7 @@ class Scene:
     reference: ReferenceSpec | None = None
     stop: tuple[StopSpec, ...] = ()
     contact: ContactSpec | None = None
+    imperfection: ImperfectionSpec | None = None
     source: str = ""  # the TOML text, for the sidecar
     path: str = ""
     data: dict[str, Any] = field(default_factory=dict)  # the resolved tables: `fem rerun` rebuilds from them

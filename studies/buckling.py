@@ -1,12 +1,18 @@
 """``make buckling``: lateral buckling of the block-force actuators (docs/stability.md).
 
-Runs ``studies/specs/buckling.toml`` (the six profile x silicone block-force cases on the full
-model, the tangent's eigenvalues followed, the lateral span measured) and writes
-``results/buckling/summary.json``: per configuration the predicted buckling pressure (where the
-lateral span first exceeds 1.5 x the 16 mm width, the experiments' criterion), the block force
-there, the largest block force, where and why the run ended, its critical points and its picture
-of the last (buckled) state.  A configuration whose span never reaches 24 mm has no buckling
-pressure (None) and says where its run ended.
+Runs ``studies/specs/buckling.toml``: the six profile x silicone block-force cases on their half
+model, the tangent's eigenvalues followed for the symmetric modes (as meshed) and for the modes
+antisymmetric about the bending plane (``[solver] stability_antisymmetric_bc``).  Where the
+antisymmetric eigenvalue crosses zero the perfect actuator bifurcates sideways: that is the
+predicted lateral-buckling pressure, with the block force and tip angle there.  Writes
+``results/buckling/summary.json``.
+
+``--full`` then continues past the bifurcation on the full model (no symmetry plane, about 9x
+the cost; ``full_model_block.toml``), its geometry seeded with the half model's critical mode
+mirrored to the whole body (``[imperfection]``, amplitude ``SEED_MM``), and applies the
+experiments' criterion: buckled once the lateral span exceeds 1.5 x 16 mm = 24 mm.  Those runs
+go to ``results/buckling/full`` with a picture of the buckled state; ``--only LABEL`` limits
+them to some configurations.
 """
 
 from __future__ import annotations
@@ -17,44 +23,111 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .runner import result_dir
-from .sweep import load_spec, run_sweep
+from .runner import result_dir, run_many
+from .sweep import load_spec, run_sweep, value_at
 
-SPEC = Path(__file__).with_name("specs") / "buckling.toml"
+SPECS = Path(__file__).with_name("specs")
+SEED_MM = 0.05  # the seeded mode's largest nodal shift: L / 1200 of the 60 mm bending segment
+SPAN_MM = 24.0  # 1.5 x the 16 mm width
+
+
+def _sidecar(out: Path, scene: str) -> dict[str, Any]:
+    f = result_dir(out / "runs" / Path(scene).stem) / "sidecar.json"
+    return {"_file": str(f), **json.loads(f.read_text())} if f.exists() else {}
 
 
 def summarize(sweep: dict[str, Any], out: Path) -> list[dict[str, Any]]:
-    """One row per configuration from the sweep's summary and its run folders."""
+    """One row per configuration of the half-model sweep, from its summary and run folders."""
     rows = []
     for d in sweep["designs"]:
         run = d["runs"]["block"]
-        side_file = result_dir(out / "runs" / Path(run["scene"]).stem) / "sidecar.json"
-        side = json.loads(side_file.read_text()) if side_file.exists() else {}
-        rows.append({"configuration": d["base"], "buckling_pressure_kPa": d.get("p_buckle_kPa"),
-                     "block_force_at_buckling_N": d.get("F_buckle_N"), "block_force_max_N": d.get("F_max_N"),
-                     "end_pressure_kPa": d.get("p_end_kPa"), "lateral_tip_at_end_mm": d.get("lateral_end_mm"),
+        st = _sidecar(out, run["scene"]).get("stability") or {}
+        rows.append({"configuration": d["base"], "scene": run["scene"],
+                     "buckling_pressure_kPa": d.get("p_bifurcation_kPa"),
+                     "block_force_at_buckling_N": d.get("F_bifurcation_N"),
+                     "tip_angle_at_buckling_deg": d.get("angle_bifurcation_deg"),
+                     "block_force_max_N": d.get("F_max_N"), "end_pressure_kPa": d.get("p_end_kPa"),
                      "status": run["status"], "message": run["message"], "wall_s": run["wall_s"],
                      "dofs": run["dofs"], "newton_iterations": run["newton_iterations"],
-                     "critical_points": (side.get("stability") or {}).get("critical_points", []),
-                     "picture": str(side_file.parent / "deformed.png") if side else None})
+                     "symmetric_critical_points": st.get("critical_points", []),
+                     "antisymmetric_critical_points": (st.get("antisymmetric") or {}).get("critical_points", [])})
     return rows
+
+
+def seeded_scene(case: Path, mode: Path, folder: Path, label: str) -> Path:
+    """The full-model scene of a configuration, seeded with its half model's critical mode."""
+    import os
+
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{label}_full_seeded.toml"
+    rel = [os.path.relpath(p, folder) for p in (case, SPECS / "full_model_block.toml", mode)]
+    text = (f"# made by studies.buckling: {label} on the full model, seeded with its lateral mode\n[scene]\n"
+            f"extends = [\"{rel[0]}\", \"{rel[1]}\"]\nname = \"{path.stem}\"\n\n[imperfection]\n"
+            f"mode = \"{rel[2]}\"\namplitude_mm = {SEED_MM}\nmirror = \"z\"\nparity = \"antisymmetric\"\n")
+    if not path.exists() or path.read_text() != text:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    return path
+
+
+def full_row(rec: dict[str, Any], out: Path) -> dict[str, Any]:
+    """What a seeded full-model run says: the span criterion's pressure and force, its end."""
+    h = rec.get("history", [])
+    side = _sidecar(out, rec["scene"])
+    return {"buckling_pressure_kPa": value_at(h, "span_z_mm", SPAN_MM, "pressure_kPa") if h else None,
+            "block_force_at_buckling_N": value_at(h, "span_z_mm", SPAN_MM, "block_force_N") if h else None,
+            "block_force_max_N": max((r["block_force_N"] for r in h), default=None),
+            "end_pressure_kPa": h[-1]["pressure_kPa"] if h else None,
+            "lateral_tip_at_end_mm": h[-1]["tip_lateral_mm"] if h else None,
+            "status": rec.get("status", rec.get("error")), "message": rec.get("message", ""),
+            "wall_s": rec.get("wall_s"), "dofs": rec.get("dofs"), "seed_mm": SEED_MM,
+            "critical_points": (side.get("stability") or {}).get("critical_points", []),
+            "picture": str(Path(side["_file"]).parent / "deformed.png") if side else None}
+
+
+def run_full(spec: Any, rows: list[dict[str, Any]], out: Path, workers: int, only: set[str]) -> None:
+    """The seeded full-model runs of the configurations with a lateral mode; each row gets
+    ``full_model``."""
+    jobs, which = [], []
+    for r in rows:
+        modes = [c["mode_file"] for c in r["antisymmetric_critical_points"] if c.get("mode_file")]
+        if not modes or (only and r["configuration"] not in only):
+            continue
+        half_run = result_dir(out / "runs" / Path(r["scene"]).stem)
+        mode = (half_run / modes[0]).with_suffix(".npz")
+        scene = seeded_scene(spec.bases[r["configuration"]]["block"], mode, out / "full" / "scenes",
+                             r["configuration"])
+        jobs.append((scene, out / "full" / "runs" / scene.stem, spec.fidelity))
+        which.append(r)
+    for r, rec in zip(which, run_many(jobs, workers=workers, fields=False, render=True)):
+        r["full_model"] = full_row(rec, out / "full")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m studies.buckling", description=__doc__.splitlines()[0])
-    ap.add_argument("--spec", type=Path, default=SPEC)
+    ap.add_argument("--full", action="store_true", help="continue past the bifurcation on the seeded full model")
+    ap.add_argument("--only", default="", help="with --full: comma-separated configuration labels")
+    ap.add_argument("--spec", type=Path, default=SPECS / "buckling.toml")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("results/buckling"))
     args = ap.parse_args(argv)
-    sweep, _ = run_sweep(load_spec(args.spec), args.out, args.workers)
+    spec = load_spec(args.spec)
+    sweep, _ = run_sweep(spec, args.out, args.workers)
     rows = summarize(sweep, args.out)
-    (args.out / "summary.json").write_text(json.dumps({"criterion": "lateral span > 1.5 x 16 mm = 24 mm",
-                                                       "fidelity": sweep["fidelity"], "configurations": rows},
-                                                      indent=1))
+    if args.full:
+        run_full(spec, rows, args.out, args.workers, {s for s in args.only.split(",") if s})
+    (args.out / "summary.json").write_text(json.dumps({
+        "criterion": "the half model's lowest tangent eigenvalue of the modes antisymmetric about the bending plane "
+                     "crosses zero (the perfect actuator's lateral bifurcation)",
+        "full_model_criterion": f"seeded full model ({SEED_MM} mm x the mirrored mode): lateral span > {SPAN_MM} mm",
+        "fidelity": sweep["fidelity"], "configurations": rows}, indent=1))
     for r in rows:
         p = r["buckling_pressure_kPa"]
-        print(f"{r['configuration']}: " + (f"buckles at {p:.4g} kPa" if p is not None else "no buckling")
-              + f"; run {r['status']} at {r['end_pressure_kPa']} kPa")
+        print(f"{r['configuration']}: " + (f"bifurcates sideways at {p:.4g} kPa" if p is not None else "no bifurcation")
+              + f"; run {r['status']} at {r['end_pressure_kPa']} kPa"
+              + (f"; full model: span > {SPAN_MM} mm at {r['full_model']['buckling_pressure_kPa']} kPa"
+                 if "full_model" in r else ""))
     return 0
 
 

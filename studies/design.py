@@ -15,9 +15,15 @@ and block force per design), then for each design:
 
 and the design answers: per silicone, the designs no other design beats in both block force and
 air (the Pareto front of F180 against air180), the placement with the most force per mL of air,
-and the placements where the Sun model's p180 stays within 10 % of the FEM's.  Lateral buckling
-is not predicted yet (the half model cannot buckle sideways; the extremes issue), so the
-force-per-air choice carries no buckling constraint, as the summary says.
+and the placements where the Sun model's p180 stays within 10 % of the FEM's.
+
+The force-per-air choice is subject to lateral buckling: a design qualifies if, under block
+force, its actuator stays stable to 1.2 x its operating pressure p180.  Per silicone the designs
+are tried in order of force per mL (``lateral_check``): each one's block scene on the half model
+with the tangent's antisymmetric modes followed (``half_model_lateral.toml``), ramped to
+1.25 x p180; its stability limit is the first zero of an eigenvalue (antisymmetric: lateral
+buckling; symmetric: the limit point), or the ramp's end if it has none.  The first design that
+qualifies is the answer; at most ``LATERAL_TRIES`` per silicone are run.
 
 Writes ``results/design/summary.json``, ``summary.md``, ``front.png``, ``analytic_vs_fem.png``.
 """
@@ -35,8 +41,11 @@ from .sweep import load_spec, run_sweep, value_at
 from .validation import analytic as beam_models
 
 SPEC = Path(__file__).with_name("specs") / "fiber_wall.toml"
+LATERAL = Path(__file__).with_name("specs") / "half_model_lateral.toml"
 P_ATM_KPA = 101.325
 VALID_REL = 0.10  # the analytic model "holds" where its p180 is within 10 % of the FEM's
+BUCKLING_MARGIN = 1.2  # a design must stay stable under block force to this x its p180
+LATERAL_TRIES = 4  # designs per silicone checked for lateral buckling, best force per mL first
 
 
 def analytic(scene: Path) -> dict[str, float | None]:
@@ -84,23 +93,89 @@ def pareto(rows: list[dict[str, Any]]) -> list[str]:
     return [r["design"] for r in sorted(front, key=lambda r: r["air180_mL"])]
 
 
+def lateral_scene(block_scene: Path, p180_kPa: float, folder: Path) -> Path:
+    """The scene of a design's lateral-buckling check: its block scene, the half model's
+    antisymmetric modes followed (``half_model_lateral.toml``), ramped to 1.25 x p180."""
+    import os
+
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{block_scene.stem}_lateral.toml"
+    rel = [os.path.relpath(p, folder) for p in (block_scene, LATERAL)]
+    text = (f"# made by studies.design: the lateral-buckling check of {block_scene.name}\n[scene]\n"
+            f"extends = [\"{rel[0]}\", \"{rel[1]}\"]\nname = \"{path.stem}\"\n\n"
+            f"[[pressure]]\nsurfaces = [\"cavity\"]\nunit = \"kPa\"\n"
+            f"path = [[0.0, 0.0], [1.0, {1.25 * p180_kPa:.6g}]]\n")
+    if not path.exists() or path.read_text() != text:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    return path
+
+
+def stability_limit(rec: dict[str, Any], p180_kPa: float) -> dict[str, Any]:
+    """Where a lateral check's actuator stops being stable: the first zero of the antisymmetric
+    (lateral buckling) or symmetric (limit point) tangent eigenvalue, else the ramp's end."""
+    h = rec.get("history", [])
+    p_lat = value_at(h, "tangent_eigenvalue_min_antisym_MPa_mm2", 0.0, "pressure_kPa") if h else None
+    p_sym = value_at(h, "tangent_eigenvalue_min_MPa_mm2", 0.0, "pressure_kPa") if h else None
+    p_end = h[-1]["pressure_kPa"] if h else None
+    limits = [p for p in (p_lat, p_sym) if p is not None]
+    stable_to = min(limits) if limits else p_end
+    why = ("lateral buckling" if limits and stable_to == p_lat else "limit point" if limits
+           else "the ramp's end (1.25 x p180)" if rec.get("status") in ("completed", "stopped")
+           else f"the run's end ({rec.get('status', rec.get('error'))}: {rec.get('message', '')})")
+    return {"lateral_buckling_kPa": p_lat, "limit_point_kPa": p_sym, "stable_to_kPa": stable_to, "limited_by": why,
+            "qualifies": stable_to is not None and stable_to >= BUCKLING_MARGIN * p180_kPa,
+            "wall_s": rec.get("wall_s"), "scene": rec.get("scene")}
+
+
+def lateral_check(rows: list[dict[str, Any]], records: dict, out: Path, workers: int) -> None:
+    """Per silicone, the designs in order of force per mL until one stays stable to 1.2 x its
+    p180 under block force (at most LATERAL_TRIES); each tried row gets ``lateral``."""
+    from .runner import run_many
+
+    queues = {b: sorted((r for r in rows if r["base"] == b and r["force_per_air_N_per_mL"] is not None),
+                        key=lambda r: -r["force_per_air_N_per_mL"])[:LATERAL_TRIES]
+              for b in sorted({r["base"] for r in rows})}
+    while any(queues.values()):
+        batch = [q.pop(0) for q in queues.values() if q]
+        jobs = []
+        for r in batch:
+            block = Path(records[(r["base"], "block", r["design"])]["scene"])
+            scene = lateral_scene(block, r["p180_kPa"], out / "lateral" / "scenes")
+            jobs.append((scene, out / "lateral" / "runs" / scene.stem, "fast"))
+        for r, rec in zip(batch, run_many(jobs, workers=workers, fields=False)):
+            r["lateral"] = stability_limit(rec, r["p180_kPa"])
+            if r["lateral"]["qualifies"]:
+                queues[r["base"]] = []
+
+
 def answers(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for base in sorted({r["base"] for r in rows}):
         mine = [r for r in rows if r["base"] == base]
         scored = [r for r in mine if r["force_per_air_N_per_mL"] is not None]
         best = max(scored, key=lambda r: r["force_per_air_N_per_mL"]) if scored else None
+        ok = [r for r in scored if (r.get("lateral") or {}).get("qualifies")]
+        best_stable = max(ok, key=lambda r: r["force_per_air_N_per_mL"]) if ok else None
         valid = {}
         for wc in sorted({r["wc_mm"] for r in mine}):
             within = [r["wf_mm"] for r in mine if r["wc_mm"] == wc and r.get("sun_vs_fem_p180_rel") is not None
                       and abs(r["sun_vs_fem_p180_rel"]) <= VALID_REL]
             compared = [r["wf_mm"] for r in mine if r["wc_mm"] == wc and r.get("sun_vs_fem_p180_rel") is not None]
             valid[f"wc{wc:g}"] = {"wf_mm_within_10pct": within, "wf_mm_compared": compared}
+        def pick(r: dict[str, Any] | None) -> dict[str, Any] | None:
+            return None if r is None else {"design": r["design"], "N_per_mL": r["force_per_air_N_per_mL"],
+                                           "F180_N": r["F180_N"], "air180_mL": r["air180_mL"],
+                                           "p180_kPa": r["p180_kPa"], "lateral": r.get("lateral")}
         out[base] = {"pareto_front": pareto(mine),
-                     "best_force_per_air": None if best is None else
-                     {"design": best["design"], "N_per_mL": best["force_per_air_N_per_mL"], "F180_N": best["F180_N"],
-                      "air180_mL": best["air180_mL"], "buckling_constraint": "not applied: lateral buckling is not "
-                                                                            "predicted yet (the extremes issue)"},
+                     "best_force_per_air": pick(best_stable),
+                     "best_force_per_air_unconstrained": pick(best),
+                     "buckling_constraint": f"stable under block force to {BUCKLING_MARGIN} x p180 (lateral "
+                                            f"buckling and limit points; at most {LATERAL_TRIES} designs tried, "
+                                            "best force per mL first)",
+                     "rejected_by_buckling": [r["design"] for r in mine
+                                              if (r.get("lateral") or {}).get("qualifies") is False],
                      "sun_within_10pct_of_fem": valid}
     return out
 
@@ -161,17 +236,20 @@ def summary_md(rows: list[dict[str, Any]], ans: dict[str, Any], sweep: dict[str,
     def f(v: Any, nd: int = 1) -> str:
         return "-" if v is None else f"{v:.{nd}f}"
 
+    def stable(lat: dict[str, Any] | None) -> str:
+        return "not checked" if lat is None else f"{f(lat['stable_to_kPa'])} ({lat['limited_by']})"
+
     md = [f"# Fiber-wall design sweep ({sweep['fidelity']}; {sweep['runs']} runs, "
           f"{sweep['wall_s_total'] / 3600:.2f} h of run time)", "",
           "| silicone | wc | wf | p90 | p180 | V180 mL | air180 mL | strain180 | F_ref N | F180 N | N/mL | "
-          "Sun p180 | Sun vs FEM |", "| --- " * 13 + "|"]
+          "Sun p180 | Sun vs FEM | stable to kPa (block) |", "| --- " * 14 + "|"]
     for r in rows:
         rel = r.get("sun_vs_fem_p180_rel")
         md.append(f"| {r['base']} | {r['wc_mm']:g} | {r['wf_mm']:g} | {f(r['p90_kPa'])} | {f(r['p180_kPa'])} | "
                   f"{f(r['V180_mL'], 2)} | {f(r['air180_mL'], 2)} | {f(r['strain_max_180'], 3)} | "
                   f"{f(r['F_ref_N'], 3)} | {f(r['F180_N'], 3)} | {f(r['force_per_air_N_per_mL'], 3)} | "
                   f"{f(r.get('sun_p180_kPa'))} | "
-                  f"{'-' if rel is None else f'{100 * rel:+.1f} %'} |")
+                  f"{'-' if rel is None else f'{100 * rel:+.1f} %'} | {stable(r.get('lateral'))} |")
     md += ["", "## Answers", "", "```json", json.dumps(ans, indent=1), "```"]
     return "\n".join(md) + "\n"
 
@@ -185,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     spec = load_spec(args.spec)
     sweep, records = run_sweep(spec, args.out, args.workers)
     rows = evaluate(sweep, records)
+    lateral_check(rows, records, args.out, args.workers)
     ans = answers(rows)
     (args.out / "summary.json").write_text(json.dumps({"sweep": {k: v for k, v in sweep.items() if k != "designs"},
                                                        "designs": rows, "answers": ans}, indent=1))

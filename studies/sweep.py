@@ -308,12 +308,14 @@ def _write_scenes(spec: Spec, folder: Path, files: dict, load_scene) -> None:
 
 
 def value_at(steps: list[dict[str, Any]], x_key: str, level: float, y_key: str) -> float | None:
-    """``y_key`` where ``x_key`` first reaches ``level`` (linear between converged steps); None
-    if it never does or already does at the first step (nothing to interpolate from)."""
+    """``y_key`` where ``x_key`` first reaches ``level`` from the side it starts on, rising (a
+    tip angle) or falling (a tangent eigenvalue to 0), linear between converged steps; None if it
+    never does or starts on it (nothing to interpolate from)."""
     x = np.array([s[x_key] for s in steps], dtype=float)
-    if not len(x) or x[0] >= level:
+    if not len(x) or x[0] == level:
         return None
-    return crossing(np.array([s[y_key] for s in steps], dtype=float), x, level)
+    sign = 1.0 if x[0] < level else -1.0
+    return crossing(np.array([s[y_key] for s in steps], dtype=float), sign * x, sign * level)
 
 
 def report_value(rep: Report, steps: list[dict[str, Any]], params: dict[str, float] | None = None) -> float | None:

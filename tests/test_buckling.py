@@ -71,6 +71,31 @@ def test_column_buckles_at_euler_load(tmp_path):
 
 
 @pytest.mark.slow
+def test_half_model_finds_the_sideways_mode_by_antisymmetry(tmp_path):
+    """The half column (mirror plane y = 0) with stability_antisymmetric_bc: the modes antisymmetric
+    about the plane (u_x = u_z = 0 on it, u_y free) are those that sway in y, which the half model
+    as meshed forbids.  A circular tube sways in y at the same Euler load as in x: the two
+    crossings agree to the mesh's departure from rotational symmetry (measured 0.70047 and
+    0.70051 kPa, 5e-5 apart), each a bifurcation (the antisymmetric one by symmetry), the
+    antisymmetric mode's mean along y and the symmetric one's along x.  Freeing the wrong
+    components gives rigid modes (an eigenvalue 0 from the first step) or no crossing."""
+    def edit(d):
+        d["solver"]["stability_antisymmetric_bc"] = "symmetry"
+        d["stop"] = [{"qoi": "pressure_kPa", "above": 0.75}]  # past both crossings (0.70 kPa)
+    s = run(variant("column_euler", edit), tmp_path, "col")
+    assert s.status == "stopped", s.message
+    st = json.loads((s.folder / "sidecar.json").read_text())["stability"]
+    (sym,), (anti,) = st["critical_points"], st["antisymmetric"]["critical_points"]
+    assert sym["kind"] == anti["kind"] == "bifurcation" and anti["load_alignment"] is None
+    assert anti["t"] == pytest.approx(sym["t"], rel=1e-3)
+    assert abs(sym["mode_mean_direction"][0]) > 0.5 > 1e3 * abs(sym["mode_mean_direction"][1])
+    assert abs(anti["mode_mean_direction"][1]) > 0.5 > 1e3 * abs(anti["mode_mean_direction"][0])
+    assert (s.folder / anti["mode_file"]).exists()
+    w = [r["tangent_eigenvalue_min_antisym_MPa_mm2"] for r in s.steps]
+    assert w[0] > 0 and w[-1] < 0
+
+
+@pytest.mark.slow
 def test_sphere_pressure_maximum_is_a_limit_point(tmp_path):
     """The thick neo-Hookean sphere's pressure maximum.  Volume control passes it: the
     displacement block's lowest eigenvalue crosses zero once, classified a limit point, where
@@ -128,3 +153,57 @@ def test_arc_length_lands_on_the_end_load(tmp_path):
     assert s.steps[-1]["pressure_kPa"] == pytest.approx(45.0, rel=1e-12)
     assert s.error_rel < 5e-3
     assert all(b["t"] > a["t"] for a, b in zip(s.steps, s.steps[1:]))
+
+
+def test_mode_extends_through_the_mirror_plane_with_its_parity():
+    """fem.imperfection.mode_cloud: a half model's mode, reflected on its plane (normal y here):
+    antisymmetric continues as phi(QX) = -Q phi(X), symmetric as Q phi(X); the plane's own nodes
+    are there once."""
+    import tempfile
+    from pathlib import Path
+
+    from fem.imperfection import mode_cloud
+    from scenes import ImperfectionSpec
+
+    X = np.array([[1.0, 0.0, 2.0], [1.0, 2.0, 3.0]])
+    phi = np.array([[0.0, 1.0, 0.0], [0.5, 1.0, 0.25]])
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "m.npz"
+        np.savez(f, X_mm=X, phi=phi)
+        Xa, pa = mode_cloud(ImperfectionSpec(str(f), 0.1, "y", "antisymmetric"), f)
+        Xs, ps = mode_cloud(ImperfectionSpec(str(f), 0.1, "y", "symmetric"), f)
+    assert Xa.shape == (3, 3) and np.allclose(Xa[2], [1.0, -2.0, 3.0])
+    assert np.allclose(pa[2], [-0.5, 1.0, -0.25]) and np.allclose(ps[2], [0.5, -1.0, 0.25])
+
+
+@pytest.mark.slow
+def test_seeded_column_amplifies_its_imperfection_as_southwell(tmp_path):
+    """The half column's antisymmetric critical mode (the sway in y), mirrored onto the whole
+    tube as an imperfection of amplitude a = 0.5 mm (L/500): below the critical load the sway
+    grows as a P / (P_cr - P), so from P = P_cr / 4 to P_cr / 2 it triples (Southwell; measured
+    2.994x, the rest pre-buckling shortening and the mode taken at P_cr).  A mode put in with the
+    wrong parity (symmetric) seeds no y-sway at all; no seeding gives none either."""
+    def half(d):
+        d["solver"]["stability_antisymmetric_bc"] = "symmetry"
+        d["stop"] = [{"qoi": "tangent_eigenvalue_min_antisym_MPa_mm2", "below": 0.0}]
+    s = run(variant("column_euler", half), tmp_path, "half")
+    (c,) = json.loads((s.folder / "sidecar.json").read_text())["stability"]["antisymmetric"]["critical_points"]
+    p_cr = float(np.interp(c["t"], [0, 1], [0, 1.0]))
+    mode = (s.folder / c["mode_file"]).with_suffix(".npz")
+
+    def full(d):
+        d["geometry"]["sector_deg"] = 360.0
+        d["bc"] = [b for b in d["bc"] if b.get("name") != "symmetry"]
+        d["solver"]["stability_eigenvalues"] = 0
+        d["stop"] = []
+        d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, 0.5 * p_cr]]
+        d["qoi"].append({"name": "sway_y_mm", "kind": "mean_displacement", "surface": "outer", "axes": "y"})
+        d["imperfection"] = {"mode": str(mode), "amplitude_mm": 0.5, "mirror": "y"}
+    f = run(variant("column_euler", full, dt_initial=0.5, dt_max=0.5), tmp_path, "full")
+    assert f.status == "completed", f.message
+    (w1, p1), (w2, p2) = [(r["sway_y_mm"], r["pressure_kPa"]) for r in f.steps]
+    amplification = (p2 / (p_cr - p2)) / (p1 / (p_cr - p1))
+    assert p2 == pytest.approx(2 * p1) and amplification == pytest.approx(3.0)
+    assert w2 / w1 == pytest.approx(amplification, rel=0.02)
+    side = json.loads((f.folder / "sidecar.json").read_text())["imperfection"]
+    assert side["largest_node_shift_mm"] == pytest.approx(0.5, rel=1e-6)

@@ -156,6 +156,11 @@ SOLVER = {
                              "scene.solver.continuation: 'spline' must be 'load' or 'arc_length'"),
     "too_many_eigenvalues": (tube(lambda t: t + "\n[solver]\nstability_eigenvalues = 50\n"), [],
                              "scene.solver.stability_eigenvalues: 50 must be in 0..20"),
+    "antisymmetric_without_eigenvalues": (tube(lambda t: t + '\n[solver]\nstability_antisymmetric_bc = "sym"\n'), [],
+                                          "scene.solver.stability_antisymmetric_bc: needs stability_eigenvalues > 0"),
+    "antisymmetric_unknown_bc": (
+        tube(lambda t: t + '\n[solver]\nstability_eigenvalues = 1\nstability_antisymmetric_bc = "sym"\n'), [],
+        "scene.solver.stability_antisymmetric_bc: 'sym' must name one [[bc]]"),
     "eigenvalue_stop_without_stability": (
         tube(lambda t: t + '\n[[stop]]\nqoi = "tangent_eigenvalue_min_MPa_mm2"\nbelow = 0.0\n'), [],
         "scene.stop[0].qoi: 'tangent_eigenvalue_min_MPa_mm2' is not a declared [[qoi]]"),

@@ -80,3 +80,28 @@ def test_arc_length_one_and_two_ranks_agree(tmp_path):
     for a, b in zip(runs[1], runs[2]):
         assert a["t"] == pytest.approx(b["t"], rel=1e-6)
         assert a["inner_radius_mm"] == pytest.approx(b["inner_radius_mm"], rel=1e-6)
+
+
+@pytest.mark.mpi
+@pytest.mark.slow
+def test_antisymmetric_modes_one_and_two_ranks_agree(tmp_path):
+    """The half column with its antisymmetric modes followed (stability_antisymmetric_bc: the
+    mirror plane's conditions swapped on the distributed mesh): 1 and 2 ranks give the same
+    antisymmetric eigenvalue at every step and the same bifurcation load, to 1e-6."""
+    scene = tmp_path / "column_antisym.toml"
+    scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "column_euler.toml"}"\nname = "column_antisym"\n'
+                     '[solver]\nstability_antisymmetric_bc = "symmetry"\n'
+                     '[[stop]]\nqoi = "tangent_eigenvalue_min_antisym_MPa_mm2"\nbelow = 0.0\n')
+    runs, crit = {}, {}
+    for ranks in (1, 2):
+        out = tmp_path / f"np{ranks}"
+        proc = cli("run", str(scene), "--out", str(out), "--no-render", "--quiet", ranks=ranks)
+        assert proc.returncode == 0, proc.stderr
+        runs[ranks] = json.loads((out / "history.json").read_text())["steps"]
+        crit[ranks] = json.loads((out / "sidecar.json").read_text())["stability"]["antisymmetric"]["critical_points"]
+    key = "tangent_eigenvalue_min_antisym_MPa_mm2"
+    scale = max(abs(r[key]) for r in runs[1])
+    assert len(runs[1]) == len(runs[2])
+    for a, b in zip(runs[1], runs[2]):
+        assert abs(a[key] - b[key]) < 1e-6 * scale
+    assert len(crit[1]) == len(crit[2]) == 1 and crit[1][0]["t"] == pytest.approx(crit[2][0]["t"], rel=1e-6)

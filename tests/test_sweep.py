@@ -137,34 +137,96 @@ def test_material_keys_are_swept_in_every_region(tmp_path):
 
 def test_overlay_without_sweep_runs_the_bases_as_they_are(tmp_path):
     """No [[sweep]]: one design, "as_is", per base; [study] overlay: each generated scene extends
-    its base and then the overlay (here the full model of a half-model block-force case)."""
+    its base and then the overlay (here buckling.toml: the half model's antisymmetric modes
+    followed, the ramp stopped at their zero)."""
     from fem.scene import load_scene
     from studies.sweep import load_spec, write_scenes
 
     files = write_scenes(load_spec(ROOT / "studies" / "specs" / "buckling.toml"), tmp_path / "out")
     assert len(files) == 6 and {d for _, _, d in files} == {"as_is"}
     scene = load_scene(files[("8-14-16_dragon_skin_20", "block", "as_is")])
-    assert scene.geometry["half"] is False and scene.geometry["wf_mm"] == 14.0
-    assert {b.name for b in scene.bcs} == {"clamp", "plate"} and scene.solver.stability_eigenvalues == 2
-    assert "span_z_mm" in {q.name for q in scene.qois}
+    assert scene.geometry.get("half", True) is not False and scene.geometry["wf_mm"] == 14.0
+    assert scene.solver.stability_antisymmetric_bc == "symmetry" and scene.solver.stability_eigenvalues == 2
+    assert [s.qoi for s in scene.stop] == ["block_force_N", "tangent_eigenvalue_min_antisym_MPa_mm2"]
+
+
+def test_report_at_a_falling_quantity():
+    """value_at finds where a quantity first reaches its level from the side it starts on: a
+    tip angle rising to 90 deg, a tangent eigenvalue falling to 0 (a bifurcation's pressure)."""
+    from studies.sweep import value_at
+
+    steps = [{"p": 10.0, "w": 3.0, "a": 30.0}, {"p": 20.0, "w": 1.0, "a": 80.0}, {"p": 30.0, "w": -1.0, "a": 100.0},
+             {"p": 40.0, "w": 2.0, "a": 120.0}]
+    assert value_at(steps, "w", 0.0, "p") == pytest.approx(25.0)
+    assert value_at(steps, "a", 90.0, "p") == pytest.approx(25.0)
+    assert value_at(steps, "a", 30.0, "p") is None and value_at(steps, "a", 200.0, "p") is None
 
 
 def test_buckling_summary_reads_the_sweep_and_the_run_folders(tmp_path):
-    """studies.buckling.summarize: the buckling pressure is the sweep's span report, the run's
-    critical points come from its sidecar (kept in <folder>.incomplete for a run that ended
-    short), and a configuration that never reaches the span has None."""
+    """studies.buckling: the half model's buckling pressure is the sweep's report at the
+    antisymmetric eigenvalue's zero, its critical points come from the run's sidecar (kept in
+    <folder>.incomplete for a run that ended short), a configuration without a crossing has None,
+    and a seeded full-model run is read by the span criterion."""
     from studies.buckling import summarize
 
-    side = {"stability": {"critical_points": [{"t": 0.5, "kind": "limit"}]}}
+    side = {"stability": {"critical_points": [{"t": 0.5, "kind": "limit"}],
+                          "antisymmetric": {"critical_points": [{"t": 0.4, "kind": "bifurcation"}]}}}
     (tmp_path / "runs" / "a.incomplete").mkdir(parents=True)
     (tmp_path / "runs" / "a.incomplete" / "sidecar.json").write_text(json.dumps(side))
     run = {"status": "incomplete", "message": "no convergence", "wall_s": 1.0, "dofs": 10, "newton_iterations": 3}
     sweep = {"designs": [
-        {"base": "A", "p_buckle_kPa": 42.8, "F_buckle_N": 0.69, "F_max_N": 0.7, "p_end_kPa": 42.9,
-         "lateral_end_mm": 4.9, "runs": {"block": {**run, "scene": "scenes/a.toml"}}},
-        {"base": "B", "p_buckle_kPa": None, "F_buckle_N": None, "F_max_N": 5.6, "p_end_kPa": 257.0,
-         "lateral_end_mm": 0.0, "runs": {"block": {**run, "status": "completed", "scene": "scenes/b.toml"}}}]}
+        {"base": "A", "p_bifurcation_kPa": 42.4, "F_bifurcation_N": 0.69, "angle_bifurcation_deg": 24.0,
+         "F_max_N": 0.7, "p_end_kPa": 45.0, "runs": {"block": {**run, "scene": "scenes/a.toml"}}},
+        {"base": "B", "p_bifurcation_kPa": None, "F_bifurcation_N": None, "angle_bifurcation_deg": None,
+         "F_max_N": 5.6, "p_end_kPa": 257.0,
+         "runs": {"block": {**run, "status": "completed", "scene": "scenes/b.toml"}}}]}
     a, b = summarize(sweep, tmp_path)
-    assert a["buckling_pressure_kPa"] == 42.8 and a["critical_points"] == [{"t": 0.5, "kind": "limit"}]
-    assert a["picture"].endswith("a.incomplete/deformed.png")
-    assert b["buckling_pressure_kPa"] is None and b["critical_points"] == [] and b["picture"] is None
+    assert a["buckling_pressure_kPa"] == 42.4 and a["symmetric_critical_points"] == [{"t": 0.5, "kind": "limit"}]
+    assert a["antisymmetric_critical_points"] == [{"t": 0.4, "kind": "bifurcation"}]
+    assert b["buckling_pressure_kPa"] is None and b["antisymmetric_critical_points"] == []
+    # --full: the case on the full model, seeded with the half run's mode mirrored through z = 0
+    from fem.scene import load_scene
+    from studies.buckling import SEED_MM, full_row, seeded_scene
+
+    case = ROOT / "cases" / "bending" / "8-10-16_ecoflex_0030_block.toml"
+    scene = load_scene(seeded_scene(case, tmp_path / "runs" / "a.incomplete" / "m.npz", tmp_path / "full", "A"))
+    assert scene.geometry["half"] is False and scene.imperfection.mirror == "z"
+    assert scene.imperfection.amplitude_mm == SEED_MM and scene.imperfection.parity == "antisymmetric"
+    assert (tmp_path / "full" / scene.imperfection.mode).resolve() == (tmp_path / "runs" / "a.incomplete" / "m.npz")
+    h = [{"pressure_kPa": p, "span_z_mm": w, "block_force_N": f, "tip_lateral_mm": z}
+         for p, w, f, z in ((40.0, 16.0, 0.6, 0.0), (44.0, 20.0, 0.7, 2.0), (46.0, 28.0, 0.72, 6.0))]
+    fr = full_row({"scene": "scenes/a.toml", "history": h, "status": "incomplete"}, tmp_path)
+    assert fr["buckling_pressure_kPa"] == pytest.approx(45.0) and fr["block_force_at_buckling_N"] == pytest.approx(0.71)
+    assert fr["end_pressure_kPa"] == 46.0 and fr["picture"].endswith("a.incomplete/deformed.png")
+
+
+def test_design_answers_apply_the_buckling_constraint(tmp_path):
+    """studies.design: a design's stability limit under block force is the first zero of either
+    tangent eigenvalue (antisymmetric: lateral buckling; symmetric: limit point) or the ramp's end;
+    the best force per mL is the best among the designs stable to 1.2 x p180, and a lateral
+    check's scene is the design's block scene with the antisymmetric modes, ramped to 1.25 x p180."""
+    from fem.scene import load_scene
+    from studies.design import answers, lateral_scene, stability_limit
+
+    def rec(w_anti, w_sym, status="stopped"):
+        h = [{"pressure_kPa": p, "tangent_eigenvalue_min_antisym_MPa_mm2": a, "tangent_eigenvalue_min_MPa_mm2": s}
+             for p, a, s in zip((10.0, 20.0, 30.0, 40.0), w_anti, w_sym)]
+        return {"history": h, "status": status, "wall_s": 1.0}
+
+    buckles = stability_limit(rec((3, 1, -1, -2), (5, 4, 3, 2)), 20.0)  # lateral zero at 25 kPa
+    assert buckles["lateral_buckling_kPa"] == pytest.approx(25.0) and buckles["limit_point_kPa"] is None
+    assert buckles["limited_by"] == "lateral buckling" and buckles["qualifies"]  # 25 >= 1.2 x 20
+    snaps = stability_limit(rec((3, 2, 1.5, 1), (2, 1, -1, -2)), 22.0)  # limit point at 25 kPa < 26.4
+    assert snaps["limited_by"] == "limit point" and not snaps["qualifies"]
+    holds = stability_limit(rec((3, 2, 2, 2), (3, 3, 3, 3), "completed"), 30.0)  # stable to the end, 40
+    assert holds["stable_to_kPa"] == 40.0 and holds["qualifies"]
+    rows = [{"base": "s", "design": d, "wc_mm": 8.0, "wf_mm": wf, "force_per_air_N_per_mL": npm, "F180_N": 1.0,
+             "air180_mL": 1.0 / npm, "p180_kPa": 20.0, "lateral": lat}
+            for d, wf, npm, lat in (("a", 10.0, 0.2, snaps), ("b", 12.0, 0.1, buckles), ("c", 14.0, 0.05, None))]
+    ans = answers(rows)["s"]
+    assert ans["best_force_per_air"]["design"] == "b" and ans["best_force_per_air_unconstrained"]["design"] == "a"
+    assert ans["rejected_by_buckling"] == ["a"]
+    scene = load_scene(lateral_scene(ROOT / "cases" / "bending" / "8-10-16_ecoflex_0030_block.toml", 40.0,
+                                     tmp_path / "lateral"))
+    assert scene.solver.stability_antisymmetric_bc == "symmetry" and scene.geometry["wf_mm"] == 10.0
+    assert scene.pressures[0].points[-1] == (1.0, pytest.approx(50.0))
