@@ -64,6 +64,11 @@ class VolumeControl:
     def set_target(self, t: float) -> None:
         self.target_mm3 = self.V0_mm3 + self.spec.added_volume_mm3(t) / self.spec.volume_scale
 
+    def measure_reference(self, comm: MPI.Comm) -> None:
+        """V0 = the cavity of the reference geometry (again after an imperfection moved it), target t = 0."""
+        self.V0_mm3 = comm.allreduce(fem.assemble_scalar(self.volume), op=MPI.SUM)
+        self.set_target(0.0)
+
 
 @dataclass
 class Contact:
@@ -253,8 +258,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
             bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
             bc_dofs[(bc.name or f"bc{i}", comp)] = dofs
     if volume_control is not None:
-        volume_control.V0_mm3 = mesh.comm.allreduce(fem.assemble_scalar(volume_control.volume), op=MPI.SUM)
-        volume_control.set_target(0.0)
+        volume_control.measure_reference(mesh.comm)
     return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F, R, dR, bcs,
                      pressures, materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
                      volume_control, contact, slack)

@@ -81,16 +81,21 @@ def run_scene(
                                          comm, say=None if quiet else (lambda m: _say(comm, False, m)))
     except GeometryError as exc:  # name the fidelity whose mesh size it is
         raise GeometryError(str(exc).replace("fidelity.", f"scene.fidelity.{fid_name}.", 1)) from None
-    imperfection = None
-    if scene.imperfection is not None:  # before any form sees the reference geometry
-        imperfection = apply_imperfection(mesh, scene.imperfection, Path(scene.path).parent if scene.path else Path())
-        _say(comm, quiet, f"imperfection: {scene.imperfection.amplitude_mm:g} mm x the mode of "
-                          f"{scene.imperfection.mode}")
     t_mesh = time.perf_counter()
     _say(comm, quiet, f"setting up: forms of {len(scene.materials)} region(s), {len(scene.pressures)} load(s), "
                       f"{len(scene.qois)} QoI(s) (compiled on first use, then cached)")
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
     qois = build_qois(mech)
+    imperfection = None
+    if scene.imperfection is not None:
+        # after the set-up: named lines and points are located on the perfect geometry (the
+        # seeded nose is a few um off its line), and the forms read the moved geometry when
+        # they are assembled
+        imperfection = apply_imperfection(mesh, scene.imperfection, Path(scene.path).parent if scene.path else Path())
+        if mech.volume_control is not None:  # the cavity's initial volume is that of the seeded geometry
+            mech.volume_control.measure_reference(comm)
+        _say(comm, quiet, f"imperfection: {scene.imperfection.amplitude_mm:g} mm x the mode of "
+                          f"{scene.imperfection.mode}")
     strain_range = I1barRange(mech, fid.quadrature_degree)
     ref = scene.reference
     if ref is not None and ref.kind not in ("radial_tube", "radial_sphere"):
@@ -166,8 +171,10 @@ def run_scene(
                           easy_iterations=scene.solver.easy_iterations, breakpoints=breaks, slack=mech.slack,
                           describe=scene.describe)
         t_solve = time.perf_counter()
-        why_short = "" if result.completed else next(
-            (w for m in monitors.values() if (w := m.near_singular(scene.describe))), "")
+        # only the model's own tangent can stop its Newton solve (the antisymmetric modes are
+        # outside the half model's space)
+        own = monitors.get(EIGENVALUE_COLUMN)
+        why_short = own.near_singular(scene.describe) if own is not None and not result.completed else ""
         if why_short:
             result = dataclasses.replace(result, message=f"{result.message}; {why_short}")
         for line in strain_range.warnings():

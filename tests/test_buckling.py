@@ -207,3 +207,29 @@ def test_seeded_column_amplifies_its_imperfection_as_southwell(tmp_path):
     assert w2 / w1 == pytest.approx(amplification, rel=0.02)
     side = json.loads((f.folder / "sidecar.json").read_text())["imperfection"]
     assert side["largest_node_shift_mm"] == pytest.approx(0.5, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_rigid_imperfection_changes_nothing(tmp_path):
+    """A mode that is a rigid translation (0.01 mm along x) moves the whole actuator and nothing
+    else: the block force and tip angle are those of the perfect geometry to 1e-6.  This holds
+    only because the named lines (the plate's nose line) are located on the perfect geometry:
+    located after the shift, the plate would hold no node and the force would be zero."""
+    X = np.array([[x, y, z] for x in (-5.0, 90.0) for y in (-5.0, 25.0) for z in (-10.0, 10.0)])
+    mode = tmp_path / "shift.npz"
+    np.savez(mode, X_mm=X, phi=np.tile([1.0, 0.0, 0.0], (len(X), 1)))
+
+    def short(d):
+        d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, 5.0]]
+
+    def seeded(d):
+        short(d)
+        d["imperfection"] = {"mode": str(mode), "amplitude_mm": 0.01}
+    fid = {"mesh_size_mm": 8.0, "dt_initial": 0.5, "dt_max": 0.5}
+    plain = run(variant("bending/8-10-16_ecoflex_0030_block", short, **fid), tmp_path, "plain")
+    moved = run(variant("bending/8-10-16_ecoflex_0030_block", seeded, **fid), tmp_path, "moved")
+    assert plain.status == moved.status == "completed", (plain.message, moved.message)
+    a, b = plain.steps[-1], moved.steps[-1]
+    assert a["block_force_N"] > 0.01
+    for key in ("block_force_N", "tip_angle_deg"):
+        assert b[key] == pytest.approx(a[key], rel=1e-6)
