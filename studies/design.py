@@ -23,7 +23,8 @@ are tried in order of force per mL (``lateral_check``): each one's block scene o
 with the tangent's antisymmetric modes followed (``half_model_lateral.toml``), ramped to
 1.25 x p180; its stability limit is the first zero of an eigenvalue (antisymmetric: lateral
 buckling; symmetric: the limit point), or the ramp's end if it has none.  The first design that
-qualifies is the answer; at most ``LATERAL_TRIES`` per silicone are run.
+qualifies is the answer; where none does, every design of that silicone has been checked
+(a check costs about a third of the design's block run).
 
 Writes ``results/design/summary.json``, ``summary.md``, ``front.png``, ``analytic_vs_fem.png``.
 """
@@ -45,7 +46,6 @@ LATERAL = Path(__file__).with_name("specs") / "half_model_lateral.toml"
 P_ATM_KPA = 101.325
 VALID_REL = 0.10  # the analytic model "holds" where its p180 is within 10 % of the FEM's
 BUCKLING_MARGIN = 1.2  # a design must stay stable under block force to this x its p180
-LATERAL_TRIES = 4  # designs per silicone checked for lateral buckling, best force per mL first
 
 
 def analytic(scene: Path) -> dict[str, float | None]:
@@ -131,11 +131,11 @@ def stability_limit(rec: dict[str, Any], p180_kPa: float) -> dict[str, Any]:
 
 def lateral_check(rows: list[dict[str, Any]], records: dict, out: Path, workers: int) -> None:
     """Per silicone, the designs in order of force per mL until one stays stable to 1.2 x its
-    p180 under block force (at most LATERAL_TRIES); each tried row gets ``lateral``."""
+    p180 under block force; each tried row gets ``lateral``."""
     from .runner import run_many
 
     queues = {b: sorted((r for r in rows if r["base"] == b and r["force_per_air_N_per_mL"] is not None),
-                        key=lambda r: -r["force_per_air_N_per_mL"])[:LATERAL_TRIES]
+                        key=lambda r: -r["force_per_air_N_per_mL"])
               for b in sorted({r["base"] for r in rows})}
     while any(queues.values()):
         batch = [q.pop(0) for q in queues.values() if q]
@@ -172,8 +172,8 @@ def answers(rows: list[dict[str, Any]]) -> dict[str, Any]:
                      "best_force_per_air": pick(best_stable),
                      "best_force_per_air_unconstrained": pick(best),
                      "buckling_constraint": f"stable under block force to {BUCKLING_MARGIN} x p180 (lateral "
-                                            f"buckling and limit points; at most {LATERAL_TRIES} designs tried, "
-                                            "best force per mL first)",
+                                            "buckling and limit points; designs tried best force per mL first, "
+                                            "until one qualifies)",
                      "rejected_by_buckling": [r["design"] for r in mine
                                               if (r.get("lateral") or {}).get("qualifies") is False],
                      "sun_within_10pct_of_fem": valid}
