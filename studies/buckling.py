@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from .runner import result_dir, run_many
-from .sweep import load_spec, run_sweep, value_at
+from .sweep import derived_scene, load_spec, run_sweep, value_at
 
 SPECS = Path(__file__).with_name("specs")
 SEED_MM = 0.05  # the seeded mode's largest nodal shift: L / 1200 of the 60 mm bending segment
@@ -56,19 +57,11 @@ def summarize(sweep: dict[str, Any], out: Path) -> list[dict[str, Any]]:
 
 def seeded_scene(case: Path, mode: Path, folder: Path, label: str) -> Path:
     """The full-model scene of a configuration, seeded with its half model's critical mode."""
-    import os
-
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{label}_full_seeded.toml"
-    rel = [os.path.relpath(p, folder) for p in (case, SPECS / "full_model_block.toml", mode)]
-    text = (f"# made by studies.buckling: {label} on the full model, seeded with its lateral mode\n[scene]\n"
-            f"extends = [\"{rel[0]}\", \"{rel[1]}\"]\nname = \"{path.stem}\"\n\n[imperfection]\n"
-            f"mode = \"{rel[2]}\"\namplitude_mm = {SEED_MM}\nmirror = \"z\"\nparity = \"antisymmetric\"\n")
-    if not path.exists() or path.read_text() != text:
-        tmp = path.with_name(f".{path.name}.{os.getpid()}")
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    return path
+    body = (f"[imperfection]\nmode = \"{os.path.relpath(mode, folder)}\"\namplitude_mm = {SEED_MM}\n"
+            "mirror = \"z\"\nparity = \"antisymmetric\"\n")
+    return derived_scene(path, [case, SPECS / "full_model_block.toml"], body,
+                         f"studies.buckling: {label} on the full model, seeded with its lateral mode")
 
 
 def full_row(rec: dict[str, Any], out: Path) -> dict[str, Any]:

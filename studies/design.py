@@ -38,7 +38,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .sweep import load_spec, run_sweep, value_at
+from .sweep import derived_scene, load_spec, run_sweep, value_at
 from .validation import analytic as beam_models
 
 SPEC = Path(__file__).with_name("specs") / "fiber_wall.toml"
@@ -96,20 +96,9 @@ def pareto(rows: list[dict[str, Any]]) -> list[str]:
 def lateral_scene(block_scene: Path, p180_kPa: float, folder: Path) -> Path:
     """The scene of a design's lateral-buckling check: its block scene, the half model's
     antisymmetric modes followed (``half_model_lateral.toml``), ramped to 1.25 x p180."""
-    import os
-
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{block_scene.stem}_lateral.toml"
-    rel = [os.path.relpath(p, folder) for p in (block_scene, LATERAL)]
-    text = (f"# made by studies.design: the lateral-buckling check of {block_scene.name}\n[scene]\n"
-            f"extends = [\"{rel[0]}\", \"{rel[1]}\"]\nname = \"{path.stem}\"\n\n"
-            f"[[pressure]]\nsurfaces = [\"cavity\"]\nunit = \"kPa\"\n"
-            f"path = [[0.0, 0.0], [1.0, {1.25 * p180_kPa:.6g}]]\n")
-    if not path.exists() or path.read_text() != text:
-        tmp = path.with_name(f".{path.name}.{os.getpid()}")
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    return path
+    body = f"[[pressure]]\nsurfaces = [\"cavity\"]\nunit = \"kPa\"\npath = [[0.0, 0.0], [1.0, {1.25 * p180_kPa:.6g}]]\n"
+    return derived_scene(folder / f"{block_scene.stem}_lateral.toml", [block_scene, LATERAL], body,
+                         f"studies.design: the lateral-buckling check of {block_scene.name}")
 
 
 def stability_limit(rec: dict[str, Any], p180_kPa: float) -> dict[str, Any]:

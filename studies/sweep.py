@@ -293,18 +293,30 @@ def _write_scenes(spec: Spec, folder: Path, files: dict, load_scene) -> None:
                     lines += ["", "[[qoi]]", *(f"{k} = {_toml_value(v)}" for k, v in q.items())]
                 for name, table in spec.fidelity_table.items():
                     lines += ["", f"[fidelity.{name}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
-                path = folder / f"{label}_{kind}_{did}.toml"
-                text = "\n".join(lines) + "\n"
-                if not path.exists() or path.read_text() != text:
-                    # atomically: the tasks of a job array write the same files at once
-                    tmp = path.with_name(f".{path.name}.{os.getpid()}")
-                    tmp.write_text(text)
-                    os.replace(tmp, path)
+                path = write_if_changed(folder / f"{label}_{kind}_{did}.toml", "\n".join(lines) + "\n")
                 files[(label, kind, did)] = path
                 try:
                     load_scene(path).fidelity(spec.fidelity)
                 except SceneError as exc:
                     raise SceneError(f"spec design {did} of base {label} ({kind}): {exc}") from None
+
+
+def write_if_changed(path: Path, text: str) -> Path:
+    """Write a generated scene only if its text changed (a finished run of the same text then
+    resumes), atomically: the tasks of a job array write the same files at once."""
+    if not path.exists() or path.read_text() != text:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    return path
+
+
+def derived_scene(path: Path, bases: list[Path], body: str, made_by: str) -> Path:
+    """A scene at ``path`` that extends ``bases`` (by paths relative to its folder, left to
+    right) and adds the TOML ``body``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rel = ", ".join(f'"{os.path.relpath(b, path.parent)}"' for b in bases)
+    return write_if_changed(path, f"# made by {made_by}\n[scene]\nextends = [{rel}]\nname = \"{path.stem}\"\n\n{body}")
 
 
 def value_at(steps: list[dict[str, Any]], x_key: str, level: float, y_key: str) -> float | None:
