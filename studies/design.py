@@ -118,7 +118,7 @@ def stability_limit(rec: dict[str, Any], p180_kPa: float) -> dict[str, Any]:
             "wall_s": rec.get("wall_s"), "scene": rec.get("scene")}
 
 
-def lateral_check(rows: list[dict[str, Any]], records: dict, out: Path, workers: int) -> None:
+def lateral_check(rows: list[dict[str, Any]], records: dict, out: Path, workers: int, fidelity: str) -> None:
     """Per silicone, the designs in order of force per mL until one stays stable to 1.2 x its
     p180 under block force; each tried row gets ``lateral``."""
     from .runner import run_many
@@ -132,7 +132,7 @@ def lateral_check(rows: list[dict[str, Any]], records: dict, out: Path, workers:
         for r in batch:
             block = Path(records[(r["base"], "block", r["design"])]["scene"])
             scene = lateral_scene(block, r["p180_kPa"], out / "lateral" / "scenes")
-            jobs.append((scene, out / "lateral" / "runs" / scene.stem, "fast"))
+            jobs.append((scene, out / "lateral" / "runs" / scene.stem, fidelity))
         for r, rec in zip(batch, run_many(jobs, workers=workers, fields=False)):
             r["lateral"] = stability_limit(rec, r["p180_kPa"])
             if r["lateral"]["qualifies"]:
@@ -252,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     spec = load_spec(args.spec)
     sweep, records = run_sweep(spec, args.out, args.workers)
     rows = evaluate(sweep, records)
-    lateral_check(rows, records, args.out, args.workers)
+    lateral_check(rows, records, args.out, args.workers, spec.fidelity)
     ans = answers(rows)
     (args.out / "summary.json").write_text(json.dumps({"sweep": {k: v for k, v in sweep.items() if k != "designs"},
                                                        "designs": rows, "answers": ans}, indent=1))

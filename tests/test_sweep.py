@@ -230,3 +230,33 @@ def test_design_answers_apply_the_buckling_constraint(tmp_path):
                                      tmp_path / "lateral"))
     assert scene.solver.stability_antisymmetric_bc == "symmetry" and scene.geometry["wf_mm"] == 10.0
     assert scene.pressures[0].points[-1] == (1.0, pytest.approx(50.0))
+
+
+@pytest.mark.slow
+def test_make_design_pipeline_on_two_designs(tmp_path):
+    """``make design`` end to end on a two-point spec at a coarse mesh (fiber_wall.toml's reports,
+    one silicone, wf = 10 and 12 mm): the sweep, the design numbers, the lateral-buckling checks
+    and the files (summary.json / .md, front.png, analytic_vs_fem.png).  The larger fiber wall
+    bends at the lower pressure, takes more air and gives more block force at its p180, as in the
+    full sweep; each checked design has a stability limit above zero."""
+    from studies.design import main
+
+    full = (ROOT / "studies" / "specs" / "fiber_wall.toml").read_text()
+    cases = ROOT / "cases" / "bending"
+    spec = (f'[study]\nname = "design_two"\nfidelity = "coarse"\n\n[[base]]\nlabel = "dragon_skin_10"\n'
+            f'scenes = {{ free = "{cases / "8-10-16_dragon_skin_10_free.toml"}", '
+            f'block = "{cases / "8-10-16_dragon_skin_10_block.toml"}" }}\nparams = {{ p_ref_kPa = 75.0 }}\n\n'
+            '[[sweep]]\nwc_mm = [8.0]\nwf_mm = [10.0, 12.0]\n\n' + full[full.index("[add.free]"):]
+            + SPEC[SPEC.index("[fidelity.coarse]"):])
+    (tmp_path / "spec.toml").write_text(spec)
+    assert main(["--spec", str(tmp_path / "spec.toml"), "--out", str(tmp_path / "out"), "--workers", "2"]) == 0
+    out = tmp_path / "out"
+    for name in ("summary.json", "summary.md", "front.png", "analytic_vs_fem.png"):
+        assert (out / name).stat().st_size > 0, name
+    s = json.loads((out / "summary.json").read_text())
+    small, large = sorted(s["designs"], key=lambda r: r["wf_mm"])
+    assert large["p180_kPa"] < small["p180_kPa"] and large["air180_mL"] > small["air180_mL"]
+    assert large["F180_N"] > small["F180_N"] > 0 and small["sun_p180_kPa"] > 0
+    checked = [r for r in s["designs"] if r.get("lateral")]
+    assert checked and all(r["lateral"]["stable_to_kPa"] > 0 for r in checked)
+    assert s["answers"]["dragon_skin_10"]["pareto_front"]
