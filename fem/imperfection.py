@@ -63,20 +63,22 @@ def apply_imperfection(mesh: dmesh.Mesh, spec: ImperfectionSpec, scene_dir: Path
     if not top > 0.0:
         raise SceneError(f"scene.imperfection.mode: {file} is zero everywhere")
     x = mesh.geometry.x
+    comm = mesh.comm
+    owned = mesh.geometry.index_map().size_local  # counts over the ranks take each node once
+    # nodes of this body that the mode's points do not reach (another geometry?) are refused
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    span = float(np.max(hi - lo))
+    far = np.any((x < lo - 0.05 * span) | (x > hi + 0.05 * span), axis=1)
+    n_far = comm.allreduce(int(far[:owned].sum()), op=MPI.SUM)
+    if n_far:
+        raise SceneError(f"scene.imperfection.mode: {n_far} node(s) of the mesh lie outside the mode's body ({file}); "
+                         "is it a mode of this geometry (and is mirror set for a half model's mode)?")
     delta = LinearNDInterpolator(X, phi / top)(x)
     outside = np.isnan(delta).any(axis=1)
     if outside.any():
         delta[outside] = NearestNDInterpolator(X, phi / top)(x[outside])
-    comm = mesh.comm
-    # nodes of this body that the mode's points do not reach (another geometry?) are refused
-    lo, hi = X.min(axis=0), X.max(axis=0)
-    span = float(np.max(hi - lo))
-    far = comm.allreduce(int(np.sum(np.any((x < lo - 0.05 * span) | (x > hi + 0.05 * span), axis=1))), op=MPI.SUM)
-    if far:
-        raise SceneError(f"scene.imperfection.mode: {far} node(s) of the mesh lie outside the mode's body ({file}); "
-                         "is it a mode of this geometry (and is mirror set for a half model's mode)?")
     x[:, :3] += spec.amplitude_mm * delta
     moved = comm.allreduce(float(np.max(np.linalg.norm(delta, axis=1))) if len(x) else 0.0, op=MPI.MAX)
     return {"mode": str(file), "amplitude_mm": spec.amplitude_mm, "mirror": spec.mirror, "parity": spec.parity,
             "largest_node_shift_mm": spec.amplitude_mm * moved, "interpolated_nearest_nodes":
-            comm.allreduce(int(outside.sum()), op=MPI.SUM)}
+            comm.allreduce(int(outside[:owned].sum()), op=MPI.SUM)}

@@ -32,9 +32,11 @@ SEED_MM = 0.05  # the seeded mode's largest nodal shift: L / 1200 of the 60 mm b
 SPAN_MM = 24.0  # 1.5 x the 16 mm width
 
 
-def _sidecar(out: Path, scene: str) -> dict[str, Any]:
-    f = result_dir(out / "runs" / Path(scene).stem) / "sidecar.json"
-    return {"_file": str(f), **json.loads(f.read_text())} if f.exists() else {}
+def _sidecar(out: Path, scene: str) -> tuple[Path, dict[str, Any]]:
+    """A run's result folder and its sidecar ({} if the run left none)."""
+    folder = result_dir(out / "runs" / Path(scene).stem)
+    f = folder / "sidecar.json"
+    return folder, json.loads(f.read_text()) if f.exists() else {}
 
 
 def summarize(sweep: dict[str, Any], out: Path) -> list[dict[str, Any]]:
@@ -42,7 +44,7 @@ def summarize(sweep: dict[str, Any], out: Path) -> list[dict[str, Any]]:
     rows = []
     for d in sweep["designs"]:
         run = d["runs"]["block"]
-        st = _sidecar(out, run["scene"]).get("stability") or {}
+        st = _sidecar(out, run["scene"])[1].get("stability") or {}
         rows.append({"configuration": d["base"], "scene": run["scene"],
                      "buckling_pressure_kPa": d.get("p_bifurcation_kPa"),
                      "block_force_at_buckling_N": d.get("F_bifurcation_N"),
@@ -67,7 +69,7 @@ def seeded_scene(case: Path, mode: Path, folder: Path, label: str) -> Path:
 def full_row(rec: dict[str, Any], out: Path) -> dict[str, Any]:
     """What a seeded full-model run says: the span criterion's pressure and force, its end."""
     h = rec.get("history", [])
-    side = _sidecar(out, rec["scene"])
+    folder, side = _sidecar(out, rec["scene"])
     return {"buckling_pressure_kPa": value_at(h, "span_z_mm", SPAN_MM, "pressure_kPa") if h else None,
             "block_force_at_buckling_N": value_at(h, "span_z_mm", SPAN_MM, "block_force_N") if h else None,
             "block_force_max_N": max((r["block_force_N"] for r in h), default=None),
@@ -76,7 +78,7 @@ def full_row(rec: dict[str, Any], out: Path) -> dict[str, Any]:
             "status": rec.get("status", rec.get("error")), "message": rec.get("message", ""),
             "wall_s": rec.get("wall_s"), "dofs": rec.get("dofs"), "seed_mm": SEED_MM,
             "critical_points": (side.get("stability") or {}).get("critical_points", []),
-            "picture": str(Path(side["_file"]).parent / "deformed.png") if side else None}
+            "picture": str(folder / "deformed.png") if side else None}
 
 
 def run_full(spec: Any, rows: list[dict[str, Any]], out: Path, workers: int, only: set[str]) -> None:

@@ -38,6 +38,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from scenes import ANTISYMMETRIC_EIGENVALUE_COLUMN, EIGENVALUE_COLUMN
+
+from .runner import run_many
 from .sweep import derived_scene, load_spec, run_sweep, value_at
 from .validation import analytic as beam_models
 
@@ -105,8 +108,8 @@ def stability_limit(rec: dict[str, Any], p180_kPa: float) -> dict[str, Any]:
     """Where a lateral check's actuator stops being stable: the first zero of the antisymmetric
     (lateral buckling) or symmetric (limit point) tangent eigenvalue, else the ramp's end."""
     h = rec.get("history", [])
-    p_lat = value_at(h, "tangent_eigenvalue_min_antisym_MPa_mm2", 0.0, "pressure_kPa") if h else None
-    p_sym = value_at(h, "tangent_eigenvalue_min_MPa_mm2", 0.0, "pressure_kPa") if h else None
+    p_lat = value_at(h, ANTISYMMETRIC_EIGENVALUE_COLUMN, 0.0, "pressure_kPa") if h else None
+    p_sym = value_at(h, EIGENVALUE_COLUMN, 0.0, "pressure_kPa") if h else None
     p_end = h[-1]["pressure_kPa"] if h else None
     limits = [p for p in (p_lat, p_sym) if p is not None]
     stable_to = min(limits) if limits else p_end
@@ -121,8 +124,6 @@ def stability_limit(rec: dict[str, Any], p180_kPa: float) -> dict[str, Any]:
 def lateral_check(rows: list[dict[str, Any]], records: dict, out: Path, workers: int, fidelity: str) -> None:
     """Per silicone, the designs in order of force per mL until one stays stable to 1.2 x its
     p180 under block force; each tried row gets ``lateral``."""
-    from .runner import run_many
-
     queues = {b: sorted((r for r in rows if r["base"] == b and r["force_per_air_N_per_mL"] is not None),
                         key=lambda r: -r["force_per_air_N_per_mL"])
               for b in sorted({r["base"] for r in rows})}
