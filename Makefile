@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design buckling locking lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design buckling locking scaling lint clean
 
 setup: .venv/.setup-done
 
@@ -83,6 +83,12 @@ buckling: setup
 # What kappa/mu (1e2, 1e3, 1e4) does to P2: the tube against its radial solution, p180: results/locking/.
 locking: setup
 	$(PYTHON) -m studies.sweep studies/specs/locking.toml --workers $(NP)
+
+# The linear solvers against problem size and ranks (MUMPS and GAMG; tube, actuator, cuff chamber),
+# the crossover, memory per DOF and the projections to a converged cuff and a 1e7-DOF actuator:
+# results/scaling/ (about 8 min; docs/cluster.md).
+scaling: setup
+	$(PYTHON) -m studies.scaling --np $(NP)
 
 # Every shipped case unchanged at its cheapest fidelity, one key number each: results/cases/.
 cases: setup

@@ -2,6 +2,9 @@
 
 Bad input ends with one line ``error: ...`` and exit code 2; a load ramp that cannot be
 completed ends with exit code 3 (its converged steps are kept, marked INCOMPLETE).
+Under MPI, an unexpected exception on one rank ends every rank (MPI_Abort) with one line
+``error: rank R of N: ...`` and the traceback in a file it names: the other ranks would
+otherwise wait in their next collective call for ever.
 """
 
 from __future__ import annotations
@@ -92,10 +95,32 @@ def main(argv: list[str] | None = None) -> int:
     saved = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         return _command(args, rank0)
+    except Exception as exc:
+        if MPI.COMM_WORLD.size == 1:
+            raise
+        _abort_all_ranks(exc)
+        raise
     finally:  # main() may run inside another program (the tests call it in-process)
         for sig, handler in saved.items():
             signal.signal(sig, handler)
         INTERRUPT["signal"] = 0
+
+
+def _abort_all_ranks(exc: Exception) -> None:
+    """One rank failed where the others cannot know: say so in one line, keep the traceback
+    in a file, and end the whole job (exit code 1 from mpirun)."""
+    import tempfile
+    import traceback
+
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    fd, log = tempfile.mkstemp(prefix=f"spa-fem-rank{comm.rank}-", suffix=".log")
+    with os.fdopen(fd, "w") as f:
+        f.write("".join(traceback.format_exception(exc)))
+    print(f"error: rank {comm.rank} of {comm.size}: {type(exc).__name__}: {exc} (traceback in {log}); "
+          "ending all ranks", file=sys.stderr, flush=True)
+    comm.Abort(1)
 
 
 def _command(args: argparse.Namespace, rank0: bool) -> int:

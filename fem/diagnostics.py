@@ -19,9 +19,9 @@ from .problem import Mechanics
 
 def tangent_error(mech: Mechanics, h: float = 1e-6, seed: int = 0) -> float:
     R, K = fem.form(mech.R), fem.form(mech.dR)
-    u = mech.u
+    u = mech.state  # the Newton unknown: u, or (u, p) in the mixed formulation
     rng = np.random.default_rng(seed + mech.mesh.comm.rank)
-    d = fem.Function(mech.V)
+    d = fem.Function(u.function_space)
     d.x.array[:] = rng.standard_normal(d.x.array.shape)
     d.x.scatter_forward()
     A = fpetsc.assemble_matrix(K)
@@ -62,4 +62,9 @@ def tangent_check_scene(scene_path: Path, fidelity: str | None, load: float) -> 
     # A smooth finite-strain state (stretch ~10 %, shear, twist) so every term is active.
     mech.u.interpolate(lambda x: np.stack([0.08 * x[0] + 0.02 * x[1], 0.05 * x[1] - 0.01 * x[2] ** 2 / 10,
                                            0.03 * x[2] + 0.01 * x[0]]))
+    if mech.mixed:  # that displacement, and a pressure of 2 % of the first region's bulk modulus
+        kappa = next(iter(mech.materials.values())).vol.kappa_MPa
+        mech.state.x.array[:] = 0.02 * kappa
+        mech.state.x.array[mech.u_map] = mech.u.x.array
+        mech.state.x.scatter_forward()
     return tangent_error(mech)

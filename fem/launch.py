@@ -18,8 +18,8 @@ MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
            "OMPI_MCA_rmaps_base_oversubscribe": "1"}
 
 
-def fem_command(*args: str, ranks: int = 1) -> list[str]:
-    cmd = [sys.executable, "-m", "fem", *args]
+def fem_command(*args: str, ranks: int = 1, module: str = "fem") -> list[str]:
+    cmd = [sys.executable, "-m", module, *args]
     return [shutil.which("mpirun") or "mpirun", "-n", str(ranks), *cmd] if ranks > 1 else cmd
 
 
@@ -29,7 +29,8 @@ def fem_env() -> dict[str, str]:
     return {**os.environ, **MPI_ENV, "PYTHONPATH": path}
 
 
-def run_fem(*args: str, ranks: int = 1, cwd: Path | None = None,
-            timeout: float | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(fem_command(*args, ranks=ranks), cwd=cwd, capture_output=True, text=True, env=fem_env(),
-                          timeout=timeout)
+def run_fem(*args: str, ranks: int = 1, cwd: Path | None = None, timeout: float | None = None,
+            module: str = "fem") -> subprocess.CompletedProcess:
+    """``python -m MODULE ARGS`` (``fem`` by default) on ``ranks`` ranks, its output captured."""
+    return subprocess.run(fem_command(*args, ranks=ranks, module=module), cwd=cwd, capture_output=True, text=True,
+                          env=fem_env(), timeout=timeout)

@@ -9,6 +9,7 @@ it; the load stepping (``fem.stepping``) drives it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -26,7 +27,7 @@ from petsc4py import PETSc
 from scenes import SolverSpec
 
 from .errors import SceneError
-from .petsc_options import base_petsc_options, unused_petsc_options
+from .petsc_options import available_memory_MiB, base_petsc_options, choose_linear, unused_petsc_options
 
 _SOLVER_COUNT = [0]
 
@@ -53,6 +54,36 @@ def rigid_body_modes(V: fem.FunctionSpace) -> PETSc.NullSpace:
     return PETSc.NullSpace().create(vectors=vecs, comm=V.mesh.comm)
 
 
+def field_split(fields: dict[str, np.ndarray], W: fem.FunctionSpace) -> list[tuple[str, PETSc.IS]]:
+    """The (name, index set) pairs of PCFieldSplit for a mixed space W whose field 'u' is its
+    first sub-space; u's set carries the rigid-body modes as its "nearnullspace", which
+    PCFieldSplit attaches to the u block (so GAMG coarsens it as elasticity)."""
+    split = []
+    for name, dofs in fields.items():
+        order = np.argsort(dofs)  # PCFieldSplit wants sorted index sets
+        iset = PETSc.IS().createGeneral(dofs[order], comm=W.mesh.comm)
+        if name == "u":
+            # a node's three components are consecutive in W: block size 3, which GAMG needs to
+            # aggregate nodes rather than scalar unknowns (measured on the tube at 96k DOFs:
+            # without it 137 s and 4.1 GB for one solve)
+            iset.setBlockSize(3)
+            iset.compose("nearnullspace", _permuted_modes(W.sub(0).collapse()[0], order))
+        split.append((name, iset))
+    return split
+
+
+def _permuted_modes(V: fem.FunctionSpace, order: np.ndarray) -> PETSc.NullSpace:
+    """The rigid-body modes of V with their owned entries taken in ``order``: the layout of a
+    field's block when its index set is sorted."""
+    modes = rigid_body_modes(V)
+    vecs = []
+    for m in modes.getVecs():
+        v = PETSc.Vec().createMPI((len(order), PETSc.DECIDE), comm=V.mesh.comm)
+        v.setArray(m.getArray(readonly=True)[: len(order)][order])
+        vecs.append(v)
+    return PETSc.NullSpace().create(vectors=vecs, comm=V.mesh.comm)
+
+
 @dataclass
 class NewtonResult:
     converged: bool
@@ -69,18 +100,32 @@ class NewtonSolver:
 
     def __init__(self, R: ufl.Form, dR: ufl.Form, u: fem.Function, bcs: list, spec: SolverSpec,
                  jit_params: dict | None = None, min_jacobian: Callable[[fem.Function], float] | None = None,
-                 ) -> None:
+                 fields: dict[str, np.ndarray] | None = None) -> None:
+        """``fields``: the global indices of the owned DOFs of each field of a mixed unknown
+        ({'u': ..., 'p': ...}, ``Mechanics.field_dofs``); the iterative path then splits by them."""
+        self.comm = u.function_space.mesh.comm
+        self.linear_choice = ""
+        if spec.linear == "auto":  # by size: MUMPS while its memory fits (fem.petsc_options.choose_linear)
+            V = u.function_space
+            dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
+            linear, self.linear_choice = choose_linear(dofs, available_memory_MiB(self.comm))
+            spec = dataclasses.replace(spec, linear=linear)
+            if self.comm.rank == 0:
+                print(self.linear_choice, flush=True)
         self.u, self.bcs, self.spec = u, bcs, spec
         self.min_jacobian = min_jacobian
         self.cuts = 0
-        self.comm = u.function_space.mesh.comm
         self.R = fem.form(R, jit_params=jit_params or {})
         self.dR = fem.form(dR, jit_params=jit_params or {})
         self.A = fpetsc.create_matrix(self.dR)
         self.b = fpetsc.create_vector(self.R)
         self.x = self.u.vector.copy()
-        if spec.linear == "gamg":
+        self.fields = fields or {}
+        self._split: list[tuple[str, PETSc.IS]] = []
+        if spec.linear == "gamg" and not self.fields:
             self.A.setNearNullSpace(rigid_body_modes(u.function_space))
+        elif self.fields:
+            self._split = field_split(self.fields, u.function_space)
         self.timers = {"assemble_s": 0.0}
         self._history: list[float] = []  # ||R_k|| of the current solve
         self.reused = 0  # chord iterations (factorization reused), over the solver's life
@@ -96,7 +141,7 @@ class NewtonSolver:
         # An explicit prefix: without one, options set for "the" solver are silently ignored.
         prefix = f"spa{_SOLVER_COUNT[0]}_"
         opts = PETSc.Options()
-        options = base_petsc_options(self.spec)
+        options = base_petsc_options(self.spec, mixed=bool(self.fields))
         for k, v in options.items():
             opts[prefix + k] = v
         snes = PETSc.SNES().create(self.comm)
@@ -114,6 +159,11 @@ class NewtonSolver:
             raise SceneError(f"scene.solver.petsc / --petsc: PETSc refused the solver options (error {exc.ierr}; "
                              f"types given: {bad})") from None
         ksp = snes.getKSP()
+        if ksp.getPC().getType() == "fieldsplit":
+            if not self._split:
+                raise SceneError("scene.solver.petsc / --petsc pc_type=fieldsplit: needs the mixed formulation "
+                                 "(scene.fidelity.*.formulation = 'mixed'), whose fields are u and p")
+            ksp.getPC().setFieldSplitIS(*self._split)
         if ksp.getType() == "preonly" and ksp.getPC().getType() not in ("lu", "cholesky"):
             # one application of an iterative preconditioner is not a linear solve: Newton
             # would fail at the first step with a useless update
@@ -122,7 +172,7 @@ class NewtonSolver:
                              "give a Krylov method too, e.g. ksp_type=gmres")
         # Options of the scene or --petsc that no SNES/KSP/PC read at setup are unknown keys
         # (typos); MUMPS (mat_), multigrid levels (mg_) and viewers (_view) read theirs later.
-        later = [k for k in self.spec.petsc if k.startswith(("mat_", "mg_")) or k.endswith("_view")]
+        later = [k for k in self.spec.petsc if k.startswith(("mat_", "mg_", "fieldsplit_")) or k.endswith("_view")]
         unread = unused_petsc_options(prefix, [k for k in self.spec.petsc if k not in later])
         if unread:
             raise SceneError(f"scene.solver.petsc / --petsc {unread[0]}: not an option this solver reads "
@@ -148,7 +198,7 @@ class NewtonSolver:
         self._pending_options = []
 
     def options(self) -> dict[str, Any]:
-        return base_petsc_options(self.spec)
+        return base_petsc_options(self.spec, mixed=bool(self.fields))
 
     def _converged(self, snes: PETSc.SNES, it: int, norms: tuple[float, float, float]) -> int:
         """PETSc's default test (||R_k|| <= max(atol, rtol ||R_0||), or a step ||dx|| < stol ||x||),
@@ -279,10 +329,12 @@ class MinDetF:
     """Smallest det F = det(I + grad u) over the quadrature points of every cell (all ranks),
     compiled once for a given u."""
 
-    def __init__(self, u: fem.Function, degree: int) -> None:
+    def __init__(self, u: fem.Function, degree: int, disp: Any = None) -> None:
+        """``u`` the Newton unknown; ``disp`` its displacement (a UFL expression of u, e.g. the
+        u-part of a mixed state), u itself by default."""
         mesh = u.function_space.mesh
         pts, _ = basix.make_quadrature(basix.CellType.tetrahedron, degree)
-        self.expr = fem.Expression(ufl.det(ufl.Identity(3) + ufl.grad(u)), pts)
+        self.expr = fem.Expression(ufl.det(ufl.Identity(3) + ufl.grad(u if disp is None else disp)), pts)
         self.cells = np.arange(mesh.topology.index_map(3).size_local, dtype=np.int32)
         self.comm = mesh.comm
 

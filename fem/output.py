@@ -311,6 +311,13 @@ class ResultFolder:
             self.lock.unlink(missing_ok=True)
 
 
+    def abandon(self) -> None:
+        """Remove the partial folder from this rank alone, without a collective call: a rank
+        that failed on its own (the job is being aborted) cannot wait for the others."""
+        shutil.rmtree(self.path, ignore_errors=True)
+        self.lock.unlink(missing_ok=True)
+
+
 def _jsonable(o: Any) -> Any:
     if isinstance(o, (np.floating, np.integer)):
         return o.item()

@@ -11,9 +11,30 @@ from petsc4py import PETSc
 
 from scenes import SolverSpec
 
+KRYLOV: dict[str, Any] = {"ksp_type": "gmres", "ksp_pc_side": "right", "ksp_rtol": 1e-8, "ksp_max_it": 300,
+                          "ksp_gmres_restart": 300}
 
-def base_petsc_options(spec: SolverSpec) -> dict[str, Any]:
-    """The deliberate defaults; the scene's [solver.petsc] table overrides any of them."""
+
+def gamg_options(prefix: str = "", threshold: float = 0.05) -> dict[str, Any]:
+    """Smoothed-aggregation AMG for elasticity (block size 3, the rigid-body near-nullspace).
+
+    Tuned by hand on the tube, the actuator and the cuff chamber (docs/cluster.md): a 0.05
+    strength threshold, 4 Chebyshev/Jacobi sweeps per level on the eigenvalue bounds [0.05, 1.1]
+    x the estimate of 30 GMRES steps.  Measured: the PETSc defaults (threshold -1, 2 sweeps,
+    GAMG's own bounds) did not converge in 300 iterations on the actuator; point-block Jacobi and
+    SOR smoothers broke down on the coarse levels (singular 6 x 6 blocks); BoomerAMG (nodal)
+    did worse than GAMG.  The mixed formulation's displacement block (no volumetric stiffness)
+    takes 0.01: at 0.05 its coarse grids stayed large (tube, 28k DOFs: 20 s and 60 iterations
+    against 2.4 s and 42), at 0.1 it did not converge in 300."""
+    opts = {"pc_type": "gamg", "pc_gamg_type": "agg", "pc_gamg_threshold": threshold,
+            "mg_levels_ksp_type": "chebyshev", "mg_levels_pc_type": "jacobi", "mg_levels_ksp_max_it": 4,
+            "mg_levels_ksp_chebyshev_esteig": "0,0.05,0,1.1", "mg_levels_esteig_ksp_max_it": 30}
+    return {prefix + k: v for k, v in opts.items()}
+
+
+def base_petsc_options(spec: SolverSpec, mixed: bool = False) -> dict[str, Any]:
+    """The deliberate defaults; the scene's [solver.petsc] table overrides any of them.
+    ``mixed``: the tangent of the mixed (u, p) formulation, fields named u and p."""
     opts: dict[str, Any] = {
         "snes_type": "newtonls",
         # Full Newton steps by default ("basic"): on nearly incompressible solids a merit
@@ -37,13 +58,64 @@ def base_petsc_options(spec: SolverSpec) -> dict[str, Any]:
         opts.update({"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
                      # Extra MUMPS workspace (percent): large 3D P2 factors overflow the default estimate.
                      "mat_mumps_icntl_14": 80})
+    elif not mixed:
+        # The follower-pressure tangent is not symmetric: GMRES, not CG, right-preconditioned so
+        # that ksp_rtol bounds the true residual (left: 1.3e-6 true at 1e-8, measured).
+        opts.update(KRYLOV)
+        opts.update(gamg_options())
     else:
-        # The follower-pressure tangent is not symmetric: GMRES, not CG.  GAMG uses the
-        # rigid-body near-nullspace attached to the matrix.
-        opts.update({"ksp_type": "gmres", "ksp_rtol": 1e-10, "ksp_max_it": 500, "pc_type": "gamg",
-                     "pc_gamg_type": "agg", "mg_levels_ksp_type": "chebyshev", "mg_levels_pc_type": "jacobi"})
+        # The mixed (u, p) tangent [[A, B], [B^T, -C]] by a Schur-complement factorization:
+        # GAMG on A (the isochoric and fiber stiffness only, which multigrid handles), Jacobi on
+        # S ~ -C - B^T diag(A)^-1 B ("selfp").  The rigid-body modes go with the u index set.
+        opts.update(KRYLOV)
+        opts.update({"pc_type": "fieldsplit", "pc_fieldsplit_type": "schur", "pc_fieldsplit_schur_fact_type": "lower",
+                     "pc_fieldsplit_schur_precondition": "selfp",
+                     "fieldsplit_u_ksp_type": "preonly", "fieldsplit_p_ksp_type": "preonly",
+                     "fieldsplit_p_pc_type": "jacobi", **gamg_options("fieldsplit_u_", threshold=0.01)})
     opts.update(spec.petsc)
     return opts
+
+
+# MUMPS's memory (factor and workspace, summed over the ranks) against DOFs, measured by
+# ``make scaling`` on the P2 bending actuator (2 ranks, fitted on 22,899-80,487 DOFs): MiB =
+# c N^p, results/scaling/projection.json, fits.bending.  At 632,271 DOFs it gives 13.0 GiB; the
+# tube measured 13.9 GiB there.
+MUMPS_MEMORY_FIT = (3.71e-3, 1.13)
+AUTO_MEMORY_FRACTION = 0.8  # of the memory the nodes have available when the run starts
+
+
+def mumps_memory_MiB(dofs: int) -> float:
+    c, p = MUMPS_MEMORY_FIT
+    return c * dofs**p
+
+
+def choose_linear(dofs: int, available_MiB: float) -> tuple[str, str]:
+    """``[solver] linear = "auto"``: MUMPS while its projected memory fits in 80 % of what the
+    nodes have available, GAMG beyond.  Not by speed: measured by ``make scaling``, GAMG does not
+    converge on the thin-layer scenes (the actuator, the cuff) at any size, and on the
+    homogeneous tube it is faster only above about 6e5 DOFs (docs/cluster.md); MUMPS's memory is
+    the limit that ends a run, GAMG's cost only slows it.  Returns (solver, reason)."""
+    need = mumps_memory_MiB(dofs)
+    limit = AUTO_MEMORY_FRACTION * available_MiB
+    if need <= limit:
+        return "mumps", f"auto: MUMPS, its projected {need / 1024:.1f} GiB fits in {limit / 1024:.1f} GiB"
+    return "gamg", f"auto: GAMG, MUMPS would need about {need / 1024:.1f} GiB of the {limit / 1024:.1f} GiB available"
+
+
+def available_memory_MiB(comm) -> float:
+    """MemAvailable summed over the nodes of ``comm`` (each node counted once)."""
+    from mpi4py import MPI
+
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    mine = 0.0
+    if node.rank == 0:
+        try:
+            with open("/proc/meminfo") as fh:
+                mine = next(float(line.split()[1]) / 1024 for line in fh if line.startswith("MemAvailable:"))
+        except (OSError, StopIteration):
+            mine = 0.0
+    node.Free()
+    return comm.allreduce(mine, op=MPI.SUM)
 
 
 def unused_petsc_options(prefix: str, keys: list[str]) -> list[str]:

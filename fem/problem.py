@@ -20,7 +20,7 @@ from dolfinx import mesh as dmesh
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from materials.energy import strain_energy
+from materials.energy import mixed_strain_energy, strain_energy
 from materials.resolve import ResolvedMaterial, resolve_material
 from scenes import COMPONENTS, Fidelity, Scene
 
@@ -110,6 +110,39 @@ class Mechanics:
     # stiffness fraction of slack tension-only threads: 1 only while the ramp solves its first
     # step (materials.laws.Fiber), None when the scene has no tension-only fibers
     slack: fem.Constant | None = None
+    # The Newton unknown: u itself, or in the mixed formulation the pair (u, p) whose u-part
+    # u_map picks (u is then its copy, see sync)
+    state: fem.Function | None = None
+    u_map: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.state is None:
+            self.state = self.u
+
+    @property
+    def mixed(self) -> bool:
+        return self.u_map is not None
+
+    def sync(self) -> None:
+        """Copy the displacement of the mixed state into u (nothing to do otherwise)."""
+        if self.u_map is not None:
+            self.u.x.array[:] = self.state.x.array[self.u_map]
+            self.u.x.scatter_forward()
+
+    def field_dofs(self) -> dict[str, np.ndarray]:
+        """Global indices of the owned DOFs of each field of the state: {'u': ..., 'p': ...} in
+        the mixed formulation (the fieldsplit's index sets), {} otherwise."""
+        if self.u_map is None:
+            return {}
+        Wsp = self.state.function_space
+        im = Wsp.dofmap.index_map
+        out = {}
+        for name, i in (("u", 0), ("p", 1)):
+            sub, dofs = Wsp.sub(i).collapse()
+            n_owned = sub.dofmap.index_map.size_local * sub.dofmap.index_map_bs
+            local = np.asarray(dofs[:n_owned], dtype=np.int32)
+            out[name] = im.local_to_global(local).astype(PETSc.IntType)  # in the collapsed space's order
+        return out
 
     def antisymmetric_bcs(self, name: str) -> list:
         """The Dirichlet conditions of the modes antisymmetric about the mirror plane of [[bc]] ``name``.
@@ -145,8 +178,10 @@ class Mechanics:
 
     @property
     def dofs(self) -> int:
-        im = self.V.dofmap.index_map
-        return im.size_global * self.V.dofmap.index_map_bs
+        """The unknowns Newton solves for (u and p in the mixed formulation)."""
+        space = self.state.function_space if self.state is not None else self.V
+        im = space.dofmap.index_map
+        return im.size_global * space.dofmap.index_map_bs
 
     def cauchy(self):
         """Cauchy stress sigma = J^-1 P F^T with P = dW/dF, per region (for output)."""
@@ -184,14 +219,34 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
             ids.append(tags.facets[n])
         return ids
 
-    V = fem.VectorFunctionSpace(mesh, ("CG", fidelity.degree))
-    u = fem.Function(V, name="displacement_mm")
-    v = ufl.TestFunction(V)
-    du = ufl.TrialFunction(V)
+    mixed = fidelity.formulation == "mixed"
+    if mixed:
+        _refuse_in_mixed(scene)
+        # Taylor-Hood: u in P2, p in P1.  The Newton unknown is the pair w = (u, p); u, on the
+        # collapsed displacement space, is its copy for everything that reads the displacement
+        # (QoIs, fields), refreshed by Mechanics.sync at each converged state.
+        cell = mesh.ufl_cell()
+        W = fem.FunctionSpace(mesh, ufl.MixedElement([ufl.VectorElement("CG", cell, fidelity.degree),
+                                                      ufl.FiniteElement("CG", cell, fidelity.degree - 1)]))
+        state = fem.Function(W, name="state")
+        V, u_map = W.sub(0).collapse()
+        u = fem.Function(V, name="displacement_mm")
+        disp, pressure_field = ufl.split(state)
+        w_test = ufl.TestFunction(W)
+        v = ufl.split(w_test)[0]
+        d_state = ufl.TrialFunction(W)
+        Vbc = W.sub(0)
+    else:
+        V = fem.VectorFunctionSpace(mesh, ("CG", fidelity.degree))
+        u = fem.Function(V, name="displacement_mm")
+        state, disp, pressure_field, u_map = u, u, None, None
+        w_test = v = ufl.TestFunction(V)
+        d_state = ufl.TrialFunction(V)
+        Vbc = V
     md = {"quadrature_degree": fidelity.quadrature_degree}
     dx = ufl.Measure("dx", domain=mesh, subdomain_data=cell_tags, metadata=md)
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags, metadata=md)
-    F = ufl.variable(ufl.Identity(3) + ufl.grad(u))
+    F = ufl.variable(ufl.Identity(3) + ufl.grad(disp))
     x = ufl.SpatialCoordinate(mesh)
 
     if materials is None:
@@ -201,14 +256,18 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     has_slack = any(f.tension_only for m in materials.values() for f, _ in m.fibers)
     slack = fem.Constant(mesh, PETSc.ScalarType(0.0)) if has_slack else None
     for name, mat in materials.items():
-        W = strain_energy(F, mat.iso, mat.vol, region_fibers(mat, x, scene.geometry), slack)
-        densities[name] = W
-        Pi = Pi + W * dx(tags.cells[name])
+        fibers = region_fibers(mat, x, scene.geometry)
+        if mixed:
+            Wd = mixed_strain_energy(F, pressure_field, mat.iso, mat.vol, fibers, slack)
+        else:
+            Wd = strain_energy(F, mat.iso, mat.vol, fibers, slack)
+        densities[name] = Wd
+        Pi = Pi + Wd * dx(tags.cells[name])
         if scene.gravity_m_s2 is not None and mat.density_kg_m3 > 0:
             # rho g in N/mm^3: kg/m^3 * m/s^2 = N/m^3 = 1e-9 N/mm^3
             b = ufl.as_vector([1e-9 * mat.density_kg_m3 * g for g in scene.gravity_m_s2])
-            Pi = Pi - ufl.dot(b, u) * dx(tags.cells[name])
-    R = ufl.derivative(Pi, u, v)
+            Pi = Pi - ufl.dot(b, disp) * dx(tags.cells[name])
+    R = ufl.derivative(Pi, state, w_test)
     N = ufl.FacetNormal(mesh)
     pressures = []
     volume_control = None
@@ -238,7 +297,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         R = R + ufl.derivative(Pi_c, u, v)
         n = deformed_area_normal(F, N)
         contact = Contact(cs, axis, plane, g, cs.penalty_MPa_per_mm * g_pos, ds(fid), ufl.sqrt(ufl.dot(n, n)))
-    dR = ufl.derivative(R, u, du)
+    dR = ufl.derivative(R, state, d_state)
 
     fdim = mesh.topology.dim - 1
     mesh.topology.create_connectivity(fdim, mesh.topology.dim)
@@ -250,7 +309,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
             facets = np.concatenate([facet_tags.find(fid)
                                      for fid in facet_ids(f"scene.bc[{i}].surfaces", bc.surfaces)])
         for comp in bc.fix:
-            sub = V.sub(COMPONENTS[comp])
+            sub = Vbc.sub(COMPONENTS[comp])
             if bc.line:
                 dofs = fem.locate_dofs_geometrical((sub, sub.collapse()[0]), marker)[0]
             else:
@@ -259,9 +318,26 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
             bc_dofs[(bc.name or f"bc{i}", comp)] = dofs
     if volume_control is not None:
         volume_control.measure_reference(mesh.comm)
-    return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F, R, dR, bcs,
+    # what reads the displacement after a solve sees u: in the mixed formulation F of the copy
+    F_out = ufl.variable(ufl.Identity(3) + ufl.grad(u)) if mixed else F
+    return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F_out, R, dR, bcs,
                      pressures, materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
-                     volume_control, contact, slack)
+                     volume_control, contact, slack, state, np.asarray(u_map) if mixed else None)
+
+
+def _refuse_in_mixed(scene: Scene) -> None:
+    """What the mixed formulation does not carry yet: one line naming the field."""
+    where = "scene.fidelity.*.formulation = 'mixed'"
+    if any(p.control == "volume" for p in scene.pressures):
+        raise SceneError(f"{where}: a volume-controlled cavity is not supported with it yet (use 'displacement')")
+    if scene.contact is not None:
+        raise SceneError(f"{where}: [contact] is not supported with it yet (use 'displacement')")
+    if scene.solver.stability_eigenvalues:
+        raise SceneError(f"{where}: scene.solver.stability_eigenvalues needs the displacement formulation "
+                         "(the mixed tangent is a saddle point: its lowest eigenvalue is not a stability test)")
+    if scene.solver.continuation != "load":
+        raise SceneError(f"{where}: scene.solver.continuation = '{scene.solver.continuation}' is not supported "
+                         "with it yet (use 'load')")
 
 
 def surface_nodes(V: fem.FunctionSpace, facet_tags: dmesh.MeshTags, tag: int) -> np.ndarray:

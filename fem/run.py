@@ -9,9 +9,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import ufl
 from mpi4py import MPI
 
 from geometry import GeometryError, create_mesh
+from materials.errors import MaterialError
 from materials.resolve import resolve_material
 from scenes import ANTISYMMETRIC_EIGENVALUE_COLUMN, EIGENVALUE_COLUMN, PRESSURE_UNITS_TO_MPA, Scene
 
@@ -103,12 +105,13 @@ def run_scene(
     if ref is not None and len(materials) != 1:
         raise SceneError("scene.reference: the radial reference needs a single-material wall")
     ncells = comm.allreduce(mesh.topology.index_map(3).size_local, op=MPI.SUM)
-    _say(comm, quiet, f"{scene.name} [{fid_name}]: {ncells} cells, {mech.dofs} DOFs, P{fid.degree}, "
+    element = f"P{fid.degree}" + ("-P1 mixed" if mech.mixed else "")
+    _say(comm, quiet, f"{scene.name} [{fid_name}]: {ncells} cells, {mech.dofs} DOFs, {element}, "
                       f"{comm.size} rank(s)")
 
     folder = ResultFolder(final_out, comm)
     try:
-        min_j = MinDetF(mech.u, fid.quadrature_degree)
+        min_j = MinDetF(mech.state, fid.quadrature_degree, ufl.split(mech.state)[0] if mech.mixed else None)
         arc = scene.solver.continuation == "arc_length"
         if arc:
             solver = ArcLengthNewton(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, mech.set_load, scene.t_end,
@@ -117,7 +120,8 @@ def run_scene(
             solver = VolumeControlledNewton(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, mech.volume_control,
                                             min_jacobian=min_j)
         else:
-            solver = NewtonSolver(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, min_jacobian=min_j)
+            solver = NewtonSolver(mech.R, mech.dR, mech.state, mech.bcs, scene.solver, min_jacobian=min_j,
+                                  fields=mech.field_dofs())
         if fields or render:
             folder.open_fields(mech, xdmf=fields)
         # the tangent's eigenvalues per history column: the model as meshed, and with
@@ -140,6 +144,7 @@ def run_scene(
         p_history: list[list[float]] = []  # every load's pressure (MPa) at each converged step
 
         def on_converged(t: float) -> dict[str, float]:
+            mech.sync()  # the mixed state's displacement into u, which the QoIs and fields read
             p_history.append(mech.pressure_MPa())
             strain_range.update()
             if fields:
@@ -187,7 +192,8 @@ def run_scene(
                             for i, p in enumerate(scene.pressures)},
                          **{f"added_volume{i}_mL": p.added_volume_mm3(s.t) / 1e3
                             for i, p in enumerate(scene.pressures) if p.control == "volume"},
-                         "newton_iterations": s.newton_iterations, "residual_norm_N": s.residual_norm,
+                         "newton_iterations": s.newton_iterations, "linear_iterations": s.linear_iterations,
+                         "residual_norm_N": s.residual_norm,
                          "min_detF": s.min_detF, "wall_s": s.wall_s, "assemble_s": s.assemble_s,
                          "linear_solve_s": s.solve_s, **s.values})
         units = {"t": "-", "dt": "-", "residual_norm_N": "N", "wall_s": "s", "assemble_s": "s",
@@ -253,10 +259,11 @@ def run_scene(
             "fidelity": {"name": fid_name, **dataclasses.asdict(fid)},
             "geometry": {"builder": scene.geometry_builder, **scene.geometry},
             "materials": {n: {**_material_record(m), **strain_range.record(n)} for n, m in materials.items()},
-            "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver)},
+            "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver),
+                       "linear_choice": solver.linear_choice},
             "mesh": {"cells": ncells, "mesh_size_mm": fid.mesh_size_mm, "geometry_order": fid.geometry_order,
-                     "dofs": mech.dofs, "element": f"P{fid.degree}"},
-            "ranks": comm.size, "versions": versions(), "wall_s": wall,
+                     "dofs": mech.dofs, "element": element},
+            "ranks": comm.size, "versions": versions(), "wall_s": wall, "memory": peak_memory(comm, mech.dofs),
             "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),
             "error_rel_max": error_rel, "stability": stability, "imperfection": imperfection,
@@ -266,14 +273,34 @@ def run_scene(
         if status == "incomplete":
             folder.write_text("INCOMPLETE", result.message + "\n")
         final = folder.commit(complete=status != "incomplete")
-    except BaseException:
+    except (SceneError, GeometryError, MaterialError, KeyboardInterrupt):
+        # raised on every rank alike (input checks, the collective writes): tidy up together
         folder.discard()
+        raise
+    except BaseException:
+        # possibly on this rank only, while the others are inside a collective call: no
+        # collective clean-up, which would hang (the command line then ends every rank)
+        if comm.size == 1:
+            folder.discard()
+        else:
+            folder.abandon()
         raise
     said = status if result.message == status else f"{status}: {result.message}"
     _say(comm, quiet, f"{said}; {len(rows)} steps, {result.total_newton_iterations} Newton "
                       f"iterations, {wall['total_s']:.1f} s -> {final}")
     return RunSummary(status, result.message, final, mech.dofs, comm.size, wall, result.total_newton_iterations,
                       rows, error_rel)
+
+
+def peak_memory(comm: MPI.Comm, dofs: int) -> dict[str, float]:
+    """The peak resident set size of the ranks so far (MiB): the largest rank and the sum, and
+    the sum per DOF (KiB), which is what a bigger mesh or more nodes scales."""
+    import resource
+
+    mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+    biggest, total = comm.allreduce(mib, op=MPI.MAX), comm.allreduce(mib, op=MPI.SUM)
+    return {"peak_rss_MiB_max_rank": round(biggest, 1), "peak_rss_MiB_sum": round(total, 1),
+            "peak_rss_KiB_per_dof": round(1024.0 * total / max(dofs, 1), 3)}
 
 
 def rerun_scene(result: Path, out: Path | None = None, **kw: Any) -> RunSummary:

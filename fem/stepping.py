@@ -34,6 +34,7 @@ class StepRecord:
     solve_s: float
     values: dict[str, float] = field(default_factory=dict)
     min_detF: float = 1.0
+    linear_iterations: int = 0  # Krylov iterations of the step's Newton solves (1 per solve with LU)
 
 
 @dataclass
@@ -59,7 +60,7 @@ def _converged(steps: list[StepRecord], t: float, dt: float, res: Any, t0: float
     """Record a converged step (its QoIs from ``on_converged``) and say it; returns the QoIs."""
     values = on_converged(t)
     rec = StepRecord(len(steps) + 1, t, dt, res.iterations, res.residual_norm, time.perf_counter() - t0,
-                     res.assemble_s, res.solve_s, values, jmin)
+                     res.assemble_s, res.solve_s, values, jmin, getattr(res, "linear_iterations", 0))
     steps.append(rec)
     if progress:
         shown = ", ".join(f"{k}={v:.6g}" for k, v in values.items())

@@ -25,3 +25,21 @@ def strain_energy(F, iso: IsoLaw, vol: Volumetric, fibers: Sequence[tuple[Fiber,
     for fiber, a0 in fibers:
         W = W + fiber.psi(ufl.dot(a0, C * a0), slack)
     return W
+
+
+def mixed_strain_energy(F, p, iso: IsoLaw, vol: Volumetric, fibers: Sequence[tuple[Fiber, object]] = (),
+                        slack=None):
+    """The two-field energy of the same material, u and p independent:
+    Pi(F, p) = W_iso(I1bar) + p (J - 1) - U*(p) + sum_f W_f(I4_f).
+
+    U* is the Legendre transform of U (``Volumetric.psi_vol_conjugate``), so dPi/dp = 0 gives
+    J - 1 = U*'(p) = J(p) - 1, i.e. p = U'(J): eliminating p returns ``strain_energy`` exactly,
+    and p is the Kirchhoff pressure of U.  Pi is concave in p; the discrete tangent is a saddle
+    point (Taylor-Hood P2/P1 satisfies the inf-sup condition)."""
+    C = F.T * F
+    J = ufl.det(F)
+    I1bar = J ** (-2.0 / 3.0) * ufl.tr(C)
+    W = iso.psi_iso(I1bar) + p * (J - 1.0) - vol.psi_vol_conjugate(p)
+    for fiber, a0 in fibers:
+        W = W + fiber.psi(ufl.dot(a0, C * a0), slack)
+    return W

@@ -207,6 +207,22 @@ class Volumetric:
         J = np.asarray(J, dtype=float)
         return 0.5 * self.kappa_MPa * (J - 1.0 / J)
 
+    def J_of_p(self, p):
+        """The inverse of p = U'(J) = kappa/2 (J - 1/J): J = x + sqrt(1 + x^2), x = p/kappa
+        (the positive root of J^2 - 2 x J - 1 = 0).  UFL or numpy."""
+        x = p / self.kappa_MPa
+        return x + (1.0 + x * x) ** 0.5
+
+    def psi_vol_conjugate(self, p):
+        """U*(p) = sup_J [p (J - 1) - U(J)], the Legendre transform the mixed formulation uses:
+        U*'(p) = J(p) - 1, U*(0) = 0.  Integrating J(s) - 1 from 0 to p:
+        U*(p) = p^2/(2 kappa) + kappa/2 (x sqrt(1 + x^2) + asinh x) - p, x = p/kappa, where
+        asinh x = ln(x + sqrt(1 + x^2)) = ln J(p).  For small p it is p^2/(2 kappa) + p^3/(6 kappa^2)."""
+        k = self.kappa_MPa
+        x = p / k
+        root = (1.0 + x * x) ** 0.5
+        return p * p / (2.0 * k) + 0.5 * k * (x * root + ufl.ln(x + root)) - p
+
 
 @dataclass(frozen=True)
 class Fiber:

@@ -186,8 +186,8 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
     if default_fid not in fidelities:
         fail("scene.scene.fidelity", f"'{default_fid}' is not a defined fidelity ({', '.join(fidelities)})")
     solver = build_table("scene.solver", SolverSpec, data.get("solver", {}))
-    if solver.linear not in ("mumps", "gamg"):
-        fail("scene.solver.linear", f"'{solver.linear}' must be 'mumps' or 'gamg'")
+    if solver.linear not in ("mumps", "gamg", "auto"):
+        fail("scene.solver.linear", f"'{solver.linear}' must be 'mumps', 'gamg' or 'auto'")
     if solver.line_search not in ("basic", "bt", "cp", "l2"):
         fail("scene.solver.line_search", f"'{solver.line_search}' must be one of basic, bt, cp, l2")
     if solver.max_it < 1:

@@ -52,11 +52,19 @@ class Fidelity:
     dt_initial: float = 0.1
     dt_min: float = 1e-4
     dt_max: float = 0.25
+    # "displacement": u alone, P<degree>.  "mixed": u and the pressure p = U'(J) as two fields
+    # (Taylor-Hood, P<degree> / P<degree - 1>, so degree 2): free of volumetric locking as
+    # kappa/mu grows, and its tangent takes a Schur-complement preconditioner (linear = "gamg").
+    formulation: str = "displacement"
 
     def check(self, where: str) -> None:
         positive(f"{where}.mesh_size_mm", self.mesh_size_mm)
         if self.degree not in (1, 2):
             fail(f"{where}.degree", f"{self.degree} must be 1 or 2")
+        if self.formulation not in ("displacement", "mixed"):
+            fail(f"{where}.formulation", f"'{self.formulation}' must be 'displacement' or 'mixed'")
+        if self.formulation == "mixed" and self.degree != 2:
+            fail(f"{where}.degree", f"{self.degree}: the mixed formulation is Taylor-Hood P2/P1, give degree = 2")
         if not 1 <= self.quadrature_degree <= 8:
             fail(f"{where}.quadrature_degree", f"{self.quadrature_degree} must be in 1..8")
         if self.geometry_order not in (1, 2):

@@ -69,6 +69,12 @@ GEOMETRY = {
                                  .replace("height_mm = 2.0", "height_mm = 60.0")
                                  .replace("mesh_size_mm = 1.6", "mesh_size_mm = 3.0")), [],
                             "scene.fidelity.fast.mesh_size_mm = 3.0: "),
+    "unknown_formulation": (tube(lambda t: t.replace("mesh_size_mm = 1.6",
+                                                     'mesh_size_mm = 1.6\nformulation = "hybrid"')), [],
+                            "scene.fidelity.fast.formulation: 'hybrid' must be 'displacement' or 'mixed'"),
+    "mixed_needs_p2": (tube(lambda t: t.replace("mesh_size_mm = 1.6", 'mesh_size_mm = 1.6\nformulation = "mixed"')
+                            .replace("degree = 2", "degree = 1", 1)), [],
+                       "scene.fidelity.fast.degree: 1: the mixed formulation is Taylor-Hood P2/P1"),
     "tiny_mesh_size": (tube(lambda t: t.replace("mesh_size_mm = 1.6", "mesh_size_mm = 0.03")), [],
                        "scene.fidelity.fast.mesh_size_mm = 0.03: about"),
     "fiber_layer_too_thick": (child(ACTUATOR, "[geometry]\nfiber_layer_mm = 1.0\n"), [],

@@ -105,3 +105,67 @@ def test_antisymmetric_modes_one_and_two_ranks_agree(tmp_path):
     for a, b in zip(runs[1], runs[2]):
         assert abs(a[key] - b[key]) < 1e-6 * scale
     assert len(crit[1]) == len(crit[2]) == 1 and crit[1][0]["t"] == pytest.approx(crit[2][0]["t"], rel=1e-6)
+
+
+@pytest.mark.mpi
+def test_a_failure_on_one_rank_ends_all_ranks(tmp_path):
+    """An error raised on rank 1 alone, at the end of a run, while rank 0 goes on into the
+    collective writes.  Without the abort the job hung there (measured: killed by the 120 s
+    timeout); with it, every rank ends at once with one line naming the rank."""
+    import subprocess
+    import sys
+    import time
+
+    from fem.launch import fem_env
+
+    inject = tmp_path / "fail_on_rank1.py"
+    inject.write_text(
+        "import sys\n"
+        "from mpi4py import MPI\n"
+        "import fem.output as out\n"
+        "write = out.ResultFolder.write_history\n"
+        "def failing(self, rows, units):\n"
+        "    if MPI.COMM_WORLD.rank == 1:\n"
+        "        raise OSError('injected on rank 1')\n"
+        "    return write(self, rows, units)\n"
+        "out.ResultFolder.write_history = failing\n"
+        "from fem.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n")
+    result = tmp_path / "r"
+    t0 = time.perf_counter()
+    proc = subprocess.run(["mpirun", "-n", "2", sys.executable, str(inject), "run", "cases/ring_external.toml",
+                           "--out", str(result), "--no-render", "--quiet"], cwd=ROOT, env=fem_env(),
+                          capture_output=True, text=True, timeout=120)
+    elapsed = time.perf_counter() - t0
+    assert proc.returncode != 0
+    ours = [line for line in proc.stderr.splitlines() if line.startswith("error: ")]
+    assert len(ours) == 1 and ours[0].startswith("error: rank 1 of 2: OSError: injected on rank 1"), proc.stderr
+    log = ours[0].split("traceback in ", 1)[1].split(")", 1)[0]
+    assert "write_history" in open(log).read()
+    assert elapsed < 60, f"the job took {elapsed:.0f} s to end"
+    assert not result.exists()  # never a result; the next run on --out removes any partial folder
+
+
+@pytest.mark.mpi
+@pytest.mark.slow
+def test_iterative_path_agrees_over_ranks_and_with_mumps(tmp_path):
+    """The tube with [solver] linear = "gamg" on 1, 2, 4 and 8 ranks (GAMG aggregates per rank,
+    so its iterates differ with the partition; Newton still converges to the same state): the
+    final inner radius agrees over the ranks and with MUMPS to 1e-6, and every step is reached."""
+    scene = tmp_path / "tube_gamg.toml"
+    scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "tube_neohooke.toml"}"\nname = "tube_gamg"\n'
+                     '[solver]\nlinear = "gamg"\n')
+    final = {}
+    for ranks in (1, 2, 4, 8):
+        out = tmp_path / f"np{ranks}"
+        proc = cli("run", str(scene), "--out", str(out), "--no-render", "--no-fields", "--quiet", ranks=ranks)
+        assert proc.returncode == 0, proc.stderr
+        steps = json.loads((out / "history.json").read_text())["steps"]
+        assert steps[-1]["t"] == pytest.approx(1.0)
+        assert all(s["linear_iterations"] >= s["newton_iterations"] for s in steps)  # Krylov, not LU
+        final[ranks] = steps[-1]["inner_radius_mm"]
+    proc = cli("run", "cases/tube_neohooke.toml", "--out", str(tmp_path / "mumps"), "--no-render", "--no-fields",
+               "--quiet")
+    mumps = json.loads((tmp_path / "mumps" / "history.json").read_text())["steps"][-1]["inner_radius_mm"]
+    for ranks, r in final.items():
+        assert r == pytest.approx(mumps, rel=1e-6), ranks

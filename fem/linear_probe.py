@@ -1,0 +1,172 @@
+"""One tangent solve of a scene at a given mesh size, as a run would make it: the scaling probe.
+
+``python -m fem.linear_probe SCENE --mesh-size-mm H --solver mumps|gamg [--load T] --json OUT``
+meshes the scene at H, assembles its tangent K and residual R at u = 0 with the load at T (the
+small-strain tangent plus the follower pressure's load stiffness: the conditioning a run's first
+Newton iteration meets), and solves K du = -R with the options a run of ``[solver] linear =
+SOLVER`` uses (``fem.petsc_options``; ``--petsc`` adds or overrides).  It writes one JSON record:
+DOFs, ranks, the assembly, set-up (factorization / multigrid hierarchy) and solve times, the
+Krylov iterations and reason, the true relative residual, the resident memory before the solver
+and at its peak (per rank and summed), and the energy du . R and ||du||, by which the solvers'
+answers are compared.  ``studies/scaling.py`` runs it once per process so each record's memory
+is its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import resource
+import sys
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+
+def _rss_MiB() -> tuple[float, float]:
+    """(current, peak) resident set size of this process in MiB (Linux)."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    current = peak
+    try:
+        with open("/proc/self/statm") as fh:
+            current = int(fh.read().split()[1]) * resource.getpagesize() / 2**20
+    except OSError:
+        pass
+    return current, peak
+
+
+def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
+          petsc: dict[str, str] | None = None, comm: MPI.Comm = MPI.COMM_WORLD, mesh_only: bool = False) -> dict:
+    """The record of one tangent solve (module docstring); with ``mesh_only`` only the mesh's
+    cells and DOFs (for sizes whose solve is projected, not run)."""
+    from dolfinx import fem
+    from dolfinx.fem import petsc as fpetsc
+    from petsc4py import PETSc
+
+    from geometry import create_mesh
+    from materials.resolve import resolve_material
+
+    from .errors import SceneError
+    from .newton import field_split, rigid_body_modes
+    from .output import versions
+    from .petsc_options import base_petsc_options
+    from .problem import build_mechanics
+    from .scene import load_scene
+
+    if solver not in ("mumps", "gamg"):
+        raise SceneError(f"--solver {solver!r}: must be mumps or gamg")
+    if not mesh_size_mm > 0:
+        raise SceneError(f"--mesh-size-mm {mesh_size_mm}: must be > 0")
+    scene = load_scene(scene_path)
+    fid = dataclasses.replace(scene.fidelity(None), mesh_size_mm=mesh_size_mm)
+    spec = dataclasses.replace(scene.solver, linear=solver, petsc={**scene.solver.petsc, **(petsc or {})})
+    materials = {name: resolve_material(name, m) for name, m in scene.materials.items()}
+    t0 = time.perf_counter()
+    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order, comm)
+    mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
+    mech.set_load(load)
+    t_mesh = time.perf_counter()
+    ncells = comm.allreduce(mesh.topology.index_map(3).size_local, op=MPI.SUM)
+    element = f"P{fid.degree}" + ("-P1 mixed" if mech.mixed else "")
+    if mesh_only:
+        return {"scene": scene.name, "scene_file": str(scene_path), "mesh_size_mm": mesh_size_mm, "cells": ncells,
+                "dofs": mech.dofs, "element": element, "mesh_and_forms_s": round(t_mesh - t0, 3)}
+    R, dR = fem.form(mech.R), fem.form(mech.dR)
+    A = fpetsc.create_matrix(dR)
+    fpetsc.assemble_matrix(A, dR, mech.bcs)
+    A.assemble()
+    b = fpetsc.create_vector(R)
+    fpetsc.assemble_vector(b, R)
+    fpetsc.apply_lifting(b, [dR], bcs=[mech.bcs])
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    fpetsc.set_bc(b, mech.bcs)
+    b.scale(-1.0)
+    t_asm = time.perf_counter()
+    if solver == "gamg" and not mech.mixed:
+        A.setNearNullSpace(rigid_body_modes(mech.u.function_space))
+    rss_before = comm.allreduce(_rss_MiB()[0], op=MPI.SUM)
+    prefix = "probe_"
+    opts = PETSc.Options()
+    options = {k: v for k, v in base_petsc_options(spec, mixed=mech.mixed).items() if not k.startswith("snes_")}
+    for k, v in options.items():
+        opts[prefix + k] = v
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix(prefix)
+    ksp.setOperators(A)
+    ksp.setFromOptions()
+    if ksp.getPC().getType() == "fieldsplit":
+        ksp.getPC().setFieldSplitIS(*field_split(mech.field_dofs(), mech.state.function_space))
+    x = A.createVecRight()
+    t1 = time.perf_counter()
+    ksp.setUp()
+    t_setup = time.perf_counter()
+    ksp.solve(b, x)
+    t_solve = time.perf_counter()
+    r = b.copy()
+    A.mult(x, r)
+    r.axpy(-1.0, b)
+    current, peak = _rss_MiB()
+    rec = {
+        "scene": scene.name, "scene_file": str(scene_path), "solver": solver, "load_t": load,
+        "mesh_size_mm": mesh_size_mm, "cells": ncells, "dofs": mech.dofs, "ranks": comm.size,
+        "element": element, "quadrature_degree": fid.quadrature_degree,
+        "mesh_and_forms_s": round(t_mesh - t0, 3), "assemble_s": round(t_asm - t_mesh, 3),
+        "setup_s": round(t_setup - t1, 3), "solve_s": round(t_solve - t_setup, 3),
+        "linear_s": round(t_solve - t1, 3),
+        "krylov_iterations": ksp.getIterationNumber(), "reason": int(ksp.getConvergedReason()),
+        "converged": ksp.getConvergedReason() > 0,
+        "residual_rel": r.norm() / b.norm(), "energy_Nmm": x.dot(b), "du_norm_mm": x.norm(),
+        "rss_before_solver_MiB_sum": round(rss_before, 1),
+        "rss_peak_MiB_sum": round(comm.allreduce(peak, op=MPI.SUM), 1),
+        "rss_peak_MiB_max_rank": round(comm.allreduce(peak, op=MPI.MAX), 1),
+        "petsc_options": {k: str(v) for k, v in options.items()}, "versions": versions(),
+    }
+    rec["solver_MiB_sum"] = round(rec["rss_peak_MiB_sum"] - rss_before, 1)
+    rec["solver_KiB_per_dof"] = round(1024.0 * rec["solver_MiB_sum"] / mech.dofs, 3)
+    rec["rss_peak_KiB_per_dof"] = round(1024.0 * rec["rss_peak_MiB_sum"] / mech.dofs, 3)
+    for k in options:
+        opts.delValue(prefix + k)
+    ksp.destroy()
+    return rec
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m fem.linear_probe", description=__doc__.splitlines()[0])
+    ap.add_argument("scene")
+    ap.add_argument("--mesh-size-mm", type=float, required=True)
+    ap.add_argument("--solver", default="mumps")
+    ap.add_argument("--load", type=float, default=0.05, help="load parameter t of the tangent (default 0.05)")
+    ap.add_argument("--petsc", nargs="*", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--json", type=Path, help="write the record here (rank 0), else print it")
+    ap.add_argument("--mesh-only", action="store_true", help="only the mesh's cells and DOFs")
+    args = ap.parse_args(argv)
+    from geometry import GeometryError
+    from materials.errors import MaterialError
+
+    from .cli import _petsc_pairs
+    from .errors import SceneError
+
+    comm = MPI.COMM_WORLD
+    try:
+        rec = probe(args.scene, args.mesh_size_mm, args.solver, args.load, _petsc_pairs(args.petsc), comm,
+                    args.mesh_only)
+    except (SceneError, GeometryError, MaterialError) as exc:
+        if comm.rank == 0:
+            print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if comm.rank == 0:
+        text = json.dumps(rec, indent=1)
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            tmp = args.json.with_name(args.json.name + ".tmp")
+            tmp.write_text(text)
+            tmp.replace(args.json)
+        else:
+            print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

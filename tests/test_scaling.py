@@ -1,0 +1,84 @@
+"""The scaling probe and make scaling's pipeline (studies/scaling.py) on small tubes."""
+
+import json
+
+import pytest
+
+from fem.launch import run_fem
+from studies.scaling import crossover, fit_power
+
+
+def test_power_fit_and_crossover_recover_made_up_laws():
+    n = [1e4, 3e4, 1e5]
+    mumps = fit_power(n, [2e-8 * x**1.6 for x in n])
+    gamg = fit_power(n, [3e-5 * x**1.0 for x in n])
+    assert mumps["p"] == pytest.approx(1.6) and gamg["c"] == pytest.approx(3e-5)
+    # 2e-8 N^1.6 = 3e-5 N  <=>  N = (1500)^(1/0.6)
+    assert crossover(mumps, gamg) == pytest.approx(1500 ** (1 / 0.6), rel=1e-9)
+    assert crossover(gamg, mumps) is None
+
+
+@pytest.mark.mpi
+def test_gamg_and_mumps_solve_the_same_tangent(tmp_path):
+    """One tangent solve of the tube (5,772 DOFs) by both paths on 2 ranks: the same energy
+    du . R to 1e-6 (GAMG is stopped at 1e-8 of the true residual), and GAMG reports its
+    Krylov iterations; a bad solver name is one line and exit 2."""
+    recs = {}
+    for solver in ("mumps", "gamg"):
+        path = tmp_path / f"{solver}.json"
+        proc = run_fem("cases/tube_neohooke.toml", "--mesh-size-mm", "1.6", "--solver", solver, "--json", str(path),
+                       ranks=2, module="fem.linear_probe")
+        assert proc.returncode == 0, proc.stderr
+        recs[solver] = json.loads(path.read_text())
+    assert recs["mumps"]["dofs"] == recs["gamg"]["dofs"] == 5772
+    assert recs["gamg"]["energy_Nmm"] == pytest.approx(recs["mumps"]["energy_Nmm"], rel=1e-6)
+    assert recs["gamg"]["converged"] and 1 < recs["gamg"]["krylov_iterations"] < 300
+    assert recs["gamg"]["residual_rel"] <= 1e-8
+    assert recs["mumps"]["solver_MiB_sum"] > 0
+    proc = run_fem("cases/tube_neohooke.toml", "--mesh-size-mm", "1.6", "--solver", "ilu", module="fem.linear_probe")
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines() == ["error: --solver 'ilu': must be mumps or gamg"]
+
+
+@pytest.mark.mpi
+def test_quick_scaling_writes_its_record(tmp_path):
+    import subprocess
+    import sys
+
+    from fem.launch import ROOT, fem_env
+
+    out = tmp_path / "scaling"
+    done = subprocess.run([sys.executable, "-m", "studies.scaling", "--quick", "--out", str(out)], cwd=ROOT,
+                          env=fem_env(), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    rows = json.loads((out / "linear_series.json").read_text())
+    assert [(r["solver"], r["dofs"]) for r in rows] == [("mumps", 5772), ("gamg", 5772), ("mumps", 11040),
+                                                         ("gamg", 11040)]
+    strong = json.loads((out / "strong.json").read_text())
+    assert {r["solver"] for r in strong} == {"mumps", "gamg"} and all(r["converged"] for r in strong)
+    proj = json.loads((out / "projection.json").read_text())
+    assert proj["label"].startswith("PROJECTION") and proj["fits"]["tube"]["gamg_converged_sizes"] == 2
+    assert (out / "scaling.png").stat().st_size > 10_000 and "| tube | gamg |" in (out / "summary.md").read_text()
+
+
+def test_auto_chooses_by_the_memory_mumps_would_need():
+    from fem.petsc_options import choose_linear, mumps_memory_MiB
+
+    need = mumps_memory_MiB(1_000_000)  # 1e6 P2 DOFs: about 30 GiB by the actuator's measured fit
+    assert 20 * 1024 < need < 40 * 1024
+    assert choose_linear(1_000_000, available_MiB=2 * need)[0] == "mumps"
+    solver, why = choose_linear(1_000_000, available_MiB=need)  # 80 % of it is not enough
+    assert solver == "gamg" and why.startswith("auto: GAMG, MUMPS would need about")
+
+
+def test_auto_on_a_small_scene_runs_mumps_and_says_so(tmp_path):
+    from conftest import ROOT, cli
+
+    scene = tmp_path / "tube_auto.toml"
+    scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "tube_neohooke.toml"}"\nname = "tube_auto"\n'
+                     '[solver]\nlinear = "auto"\n')
+    proc = cli("run", str(scene), "--out", str(tmp_path / "r"), "--no-render", "--no-fields", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    side = json.loads((tmp_path / "r" / "sidecar.json").read_text())
+    assert side["solver"]["linear_choice"].startswith("auto: MUMPS")
+    assert side["solver"]["petsc_options"]["pc_factor_mat_solver_type"] == "mumps"
+    assert side["memory"]["peak_rss_MiB_sum"] > 0
