@@ -136,7 +136,9 @@ def _reaction(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]
     key = (spec.bc, spec.axes)
     if key not in mech.bc_dofs:
         raise SceneError(f"{where}.bc: no [[bc]] named '{spec.bc}' fixing '{spec.axes}'")
-    owned = mech.V.dofmap.index_map.size_local * mech.V.dofmap.index_map_bs
+    # bc_dofs and R index the Newton unknown's space (u, or (u, p) in the mixed formulation)
+    space = mech.state.function_space
+    owned = space.dofmap.index_map.size_local * space.dofmap.index_map_bs
     dofs = mech.bc_dofs[key]
     dofs = dofs[dofs < owned]
     R = fem.form(mech.R)

@@ -15,11 +15,11 @@ import pytest
 from conftest import ROOT, cli
 
 
-def tube(tmp_path, name: str, formulation: str, kappa_over_mu: float, linear: str = "mumps"):
+def tube(tmp_path, name: str, formulation: str, kappa_over_mu: float, linear: str = "mumps", extra: str = ""):
     scene = tmp_path / f"{name}.toml"
     scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "tube_neohooke.toml"}"\nname = "{name}"\n'
                      f'[materials.wall]\nkappa_over_mu = {kappa_over_mu}\n'
-                     f'[fidelity.fast]\nformulation = "{formulation}"\n[solver]\nlinear = "{linear}"\n')
+                     f'[fidelity.fast]\nformulation = "{formulation}"\n[solver]\nlinear = "{linear}"\n' + extra)
     out = tmp_path / name
     proc = cli("run", str(scene), "--out", str(out), "--no-render", "--no-fields", "--quiet")
     assert proc.returncode == 0, proc.stderr
@@ -68,6 +68,23 @@ def test_mixed_with_the_schur_preconditioner_matches_mumps(tmp_path):
     assert side["solver"]["petsc_options"]["pc_type"] == "fieldsplit"
     assert krylov[-1]["inner_radius_mm"] == pytest.approx(direct[-1]["inner_radius_mm"], rel=1e-6)
     assert all(s["linear_iterations"] > s["newton_iterations"] for s in krylov)
+
+
+def test_mixed_reaction_sums_the_constraint_forces_of_the_mixed_space(tmp_path):
+    """The force on the x = 0 symmetry plane (the wall's hoop force at its cut) in both
+    formulations: the reaction sums R at the plane's DOFs, which in the mixed formulation are
+    DOFs of (u, p), not of u alone."""
+    # a scene's [[bc]] and [[qoi]] replace those it extends: the tube's, with the cut named
+    bc = ('[[bc]]\nname = "cut"\nsurfaces = ["sym_x"]\nfix = ["x"]\n'
+          '[[bc]]\nsurfaces = ["sym_y"]\nfix = ["y"]\n[[bc]]\nsurfaces = ["bottom", "top"]\nfix = ["z"]\n')
+    qoi = ('[[qoi]]\nname = "inner_radius_mm"\nkind = "mean_radius"\nsurface = "inner"\naxes = "xy"\n'
+           '[[qoi]]\nname = "hoop_force_N"\nkind = "reaction"\nbc = "cut"\naxes = "x"\n')
+    forces = {}
+    for formulation in ("displacement", "mixed"):
+        _, steps = tube(tmp_path, f"reaction_{formulation}", formulation, 100.0, extra=bc + qoi)
+        forces[formulation] = steps[-1]["hoop_force_N"]
+    assert abs(forces["displacement"]) > 1.0
+    assert forces["mixed"] == pytest.approx(forces["displacement"], rel=2e-3)
 
 
 def test_mixed_refuses_what_it_does_not_carry(tmp_path):
