@@ -69,10 +69,9 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     mech.set_load(load)
     t_mesh = time.perf_counter()
     ncells = comm.allreduce(mesh.topology.index_map(3).size_local, op=MPI.SUM)
-    element = f"P{fid.degree}" + ("-P1 mixed" if mech.mixed else "")
     if mesh_only:
         return {"scene": scene.name, "scene_file": str(scene_path), "mesh_size_mm": mesh_size_mm, "cells": ncells,
-                "dofs": mech.dofs, "element": element, "mesh_and_forms_s": round(t_mesh - t0, 3)}
+                "dofs": mech.dofs, "element": mech.element, "mesh_and_forms_s": round(t_mesh - t0, 3)}
     R, dR = fem.form(mech.R), fem.form(mech.dR)
     A = fpetsc.create_matrix(dR)
     fpetsc.assemble_matrix(A, dR, mech.bcs)
@@ -111,7 +110,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     rec = {
         "scene": scene.name, "scene_file": str(scene_path), "solver": solver, "load_t": load,
         "mesh_size_mm": mesh_size_mm, "cells": ncells, "dofs": mech.dofs, "ranks": comm.size,
-        "element": element, "quadrature_degree": fid.quadrature_degree,
+        "element": mech.element, "quadrature_degree": fid.quadrature_degree,
         "mesh_and_forms_s": round(t_mesh - t0, 3), "assemble_s": round(t_asm - t_mesh, 3),
         "setup_s": round(t_setup - t1, 3), "solve_s": round(t_solve - t_setup, 3),
         "linear_s": round(t_solve - t1, 3),

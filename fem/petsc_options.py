@@ -93,7 +93,7 @@ def choose_linear(dofs: int, available_MiB: float) -> tuple[str, str]:
     """``[solver] linear = "auto"``: MUMPS while its projected memory fits in 80 % of what the
     nodes have available, GAMG beyond.  Not by speed: measured by ``make scaling``, GAMG does not
     converge on the thin-layer scenes (the actuator, the cuff) at any size, and on the
-    homogeneous tube it is faster only above about 6e5 DOFs (docs/cluster.md); MUMPS's memory is
+    homogeneous tube it is faster only above about 9.5e5 DOFs (fitted, docs/cluster.md); MUMPS's memory is
     the limit that ends a run, GAMG's cost only slows it.  Returns (solver, reason)."""
     need = mumps_memory_MiB(dofs)
     limit = AUTO_MEMORY_FRACTION * available_MiB

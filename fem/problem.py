@@ -123,6 +123,11 @@ class Mechanics:
     def mixed(self) -> bool:
         return self.u_map is not None
 
+    @property
+    def element(self) -> str:
+        """The element as the run's header and sidecar name it: P2, or P2-P1 mixed."""
+        return f"P{self.fidelity.degree}" + ("-P1 mixed" if self.mixed else "")
+
     def sync(self) -> None:
         """Copy the displacement of the mixed state into u (nothing to do otherwise)."""
         if self.u_map is not None:

@@ -105,8 +105,7 @@ def run_scene(
     if ref is not None and len(materials) != 1:
         raise SceneError("scene.reference: the radial reference needs a single-material wall")
     ncells = comm.allreduce(mesh.topology.index_map(3).size_local, op=MPI.SUM)
-    element = f"P{fid.degree}" + ("-P1 mixed" if mech.mixed else "")
-    _say(comm, quiet, f"{scene.name} [{fid_name}]: {ncells} cells, {mech.dofs} DOFs, {element}, "
+    _say(comm, quiet, f"{scene.name} [{fid_name}]: {ncells} cells, {mech.dofs} DOFs, {mech.element}, "
                       f"{comm.size} rank(s)")
 
     folder = ResultFolder(final_out, comm)
@@ -262,7 +261,7 @@ def run_scene(
             "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver),
                        "linear_choice": solver.linear_choice},
             "mesh": {"cells": ncells, "mesh_size_mm": fid.mesh_size_mm, "geometry_order": fid.geometry_order,
-                     "dofs": mech.dofs, "element": element},
+                     "dofs": mech.dofs, "element": mech.element},
             "ranks": comm.size, "versions": versions(), "wall_s": wall, "memory": peak_memory(comm, mech.dofs),
             "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),

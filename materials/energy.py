@@ -18,13 +18,7 @@ def strain_energy(F, iso: IsoLaw, vol: Volumetric, fibers: Sequence[tuple[Fiber,
     (a UFL constant or None) is the stiffness fraction of slack tension-only threads
     (see ``Fiber``).
     """
-    C = F.T * F
-    J = ufl.det(F)
-    I1bar = J ** (-2.0 / 3.0) * ufl.tr(C)
-    W = iso.psi_iso(I1bar) + vol.psi_vol(J)
-    for fiber, a0 in fibers:
-        W = W + fiber.psi(ufl.dot(a0, C * a0), slack)
-    return W
+    return _energy(F, iso, vol.psi_vol, fibers, slack)
 
 
 def mixed_strain_energy(F, p, iso: IsoLaw, vol: Volumetric, fibers: Sequence[tuple[Fiber, object]] = (),
@@ -36,10 +30,16 @@ def mixed_strain_energy(F, p, iso: IsoLaw, vol: Volumetric, fibers: Sequence[tup
     J - 1 = U*'(p) = J(p) - 1, i.e. p = U'(J): eliminating p returns ``strain_energy`` exactly,
     and p is the Kirchhoff pressure of U.  Pi is concave in p; the discrete tangent is a saddle
     point (Taylor-Hood P2/P1 satisfies the inf-sup condition)."""
+    return _energy(F, iso, lambda J: p * (J - 1.0) - vol.psi_vol_conjugate(p), fibers, slack)
+
+
+def _energy(F, iso: IsoLaw, volumetric, fibers: Sequence[tuple[Fiber, object]], slack):
+    """W_iso(I1bar) + volumetric(J) + sum_f W_f(I4_f): the isochoric and fiber terms both
+    formulations share."""
     C = F.T * F
     J = ufl.det(F)
     I1bar = J ** (-2.0 / 3.0) * ufl.tr(C)
-    W = iso.psi_iso(I1bar) + p * (J - 1.0) - vol.psi_vol_conjugate(p)
+    W = iso.psi_iso(I1bar) + volumetric(J)
     for fiber, a0 in fibers:
         W = W + fiber.psi(ufl.dot(a0, C * a0), slack)
     return W
