@@ -106,7 +106,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     r = b.copy()
     A.mult(x, r)
     r.axpy(-1.0, b)
-    current, peak = _rss_MiB()
+    peak = _rss_MiB()[1]
     rec = {
         "scene": scene.name, "scene_file": str(scene_path), "solver": solver, "load_t": load,
         "mesh_size_mm": mesh_size_mm, "cells": ncells, "dofs": mech.dofs, "ranks": comm.size,

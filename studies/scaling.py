@@ -210,10 +210,9 @@ def solve_cost(n: float, fit: dict, s2: float, notes: dict) -> dict:
     """MUMPS time and memory at n DOFs on 1-64 nodes like this one."""
     t2 = at(fit["mumps_time_s"], n)  # the series ran on 2 ranks = one node
     mem = at(fit["mumps_memory_MiB"], n) / 1024.0
-    per_doubling = s2
     nodes = {}
     for k in (1, 2, 4, 8, 16, 32, 64):
-        t = t2 / per_doubling ** math.log2(k)
+        t = t2 / s2 ** math.log2(k)
         nodes[str(k)] = {"linear_s_per_solve": round(t, 1), "memory_GiB_per_node": round(mem / k * 1.2, 1),
                          "fits_in_memory": mem / k * 1.2 <= NODE_MEMORY_GIB,
                          "linear_h_total": round(t * notes["tangent_solves"] / 3600, 2)}
