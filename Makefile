@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design buckling locking scaling lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff cases design buckling locking scaling pareto lint clean
 
 setup: .venv/.setup-done
 
@@ -89,6 +89,12 @@ locking: setup
 # results/scaling/ (about 8 min; docs/cluster.md).
 scaling: setup
 	$(PYTHON) -m studies.scaling --np $(NP)
+
+# The speed-accuracy trade per scene family: a converged reference (three nested refinements through
+# the thin layers, Richardson) and a ladder of fidelities against it, wall time and error:
+# results/pareto/<family>.json, <family>.png, summary.md (docs/fidelity.md).
+pareto: setup
+	$(PYTHON) -m studies.pareto --np $(NP)
 
 # Every shipped case unchanged at its cheapest fidelity, one key number each: results/cases/.
 cases: setup

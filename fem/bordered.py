@@ -63,6 +63,11 @@ class BorderedNewton(NewtonSolver):
     def _converged_state(self) -> None:
         pass
 
+    def tangent_predict(self) -> bool:
+        """No tangent predictor: the bordered system's extra unknown is not in the KSP's
+        factorization (the ramp falls back to the secant)."""
+        return False
+
     def solve(self) -> NewtonResult:
         assert self.ksp is not None
         t_start = time.perf_counter()

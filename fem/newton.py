@@ -276,6 +276,31 @@ class NewtonSolver:
         A.assemble()
         self.timers["assemble_s"] += time.perf_counter() - t0
 
+    def tangent_predict(self) -> bool:
+        """u <- u - K^-1 R(u) with the factorization of the last Newton iteration (no assembly
+        of K): the tangent predictor of a load step, R at the new load and the converged u.
+        False (u unchanged) if there is no factorization (a fresh solver) or the update is not
+        admissible (non-finite, or det F <= 0)."""
+        ksp = self.snes.getKSP() if self.snes is not None else None
+        if ksp is None or self.snes.getIterationNumber() == 0 or not self._history:
+            return False
+        self.u.vector.copy(self.x)
+        self._residual(None, self.x, self.b)
+        dx = self.x.duplicate()
+        try:
+            ksp.solve(self.b, dx)
+        except PETSc.Error:
+            return False
+        if ksp.getConvergedReason() < 0 or not math.isfinite(dx.norm()):
+            return False
+        self.x.axpy(-1.0, dx)
+        self._sync(self.x)
+        if self.min_jacobian is not None and not self.min_jacobian(self.u) > 0.0:
+            self.x.axpy(1.0, dx)
+            self._sync(self.x)
+            return False
+        return True
+
     def residual_norm(self) -> float:
         """||R(u)|| at the current u (inf if not finite)."""
         self.u.vector.copy(self.x)

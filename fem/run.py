@@ -71,6 +71,8 @@ def run_scene(
     if petsc:
         solver_spec = dataclasses.replace(scene.solver, petsc={**scene.solver.petsc, **petsc})
         scene = dataclasses.replace(scene, solver=solver_spec)
+    if fid.newton_rtol:  # the fidelity's own Newton tolerance (matched to its discretization error)
+        scene = dataclasses.replace(scene, solver=dataclasses.replace(scene.solver, rtol=fid.newton_rtol))
     # Every input check happens before anything is written.
     # A law's Drucker-unstable ranges are reported after the run, and only if its strains reached them.
     materials = {name: resolve_material(name, spec) for name, spec in scene.materials.items()}
@@ -80,7 +82,8 @@ def run_scene(
         raise SceneError(why)
     try:
         mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
-                                         comm, say=None if quiet else (lambda m: _say(comm, False, m)))
+                                         comm, say=None if quiet else (lambda m: _say(comm, False, m)),
+                                         refine=fid.refine)
     except GeometryError as exc:  # name the fidelity whose mesh size it is
         raise GeometryError(str(exc).replace("fidelity.", f"scene.fidelity.{fid_name}.", 1)) from None
     t_mesh = time.perf_counter()
@@ -173,7 +176,7 @@ def run_scene(
             result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
                           on_converged, should_stop, say, min_jacobian=min_j,
                           easy_iterations=scene.solver.easy_iterations, breakpoints=breaks, slack=mech.slack,
-                          describe=scene.describe)
+                          describe=scene.describe, predictor=scene.solver.predictor)
         t_solve = time.perf_counter()
         # only the model's own tangent can stop its Newton solve (the antisymmetric modes are
         # outside the half model's space)
@@ -261,7 +264,7 @@ def run_scene(
             "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver),
                        "linear_choice": solver.linear_choice},
             "mesh": {"cells": ncells, "mesh_size_mm": fid.mesh_size_mm, "geometry_order": fid.geometry_order,
-                     "dofs": mech.dofs, "element": mech.element},
+                     "refine": fid.refine, "dofs": mech.dofs, "element": mech.element},
             "ranks": comm.size, "versions": versions(), "wall_s": wall, "memory": peak_memory(comm, mech.dofs),
             "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),

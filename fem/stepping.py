@@ -102,11 +102,15 @@ def ramp(
     breakpoints: tuple[float, ...] = (),
     slack: object | None = None,
     describe: Callable[[float], str] = lambda t: f"t={t:.6g}",
+    predictor: str = "secant",
 ) -> RampResult:
     """Advance the load parameter from t_start to t_end (see module docstring).
 
     ``breakpoints`` are load parameters the ramp lands on exactly (kinks of a load path).
-    A linear extrapolation of the last two converged states is the Newton initial guess.
+    The Newton initial guess (``predictor``): "secant", the linear extrapolation of the last two
+    converged states (not across a breakpoint); "tangent", u_n - K^-1 R(u_n, t_new) with the
+    last step's factorization (``NewtonSolver.tangent_predict``; the secant where there is
+    none); "none", u_n.
     ``slack`` (the Mechanics' fem.Constant, or None): if the first step fails from the reference
     state, it is retried (before any cut) as a continuation in the stiffness of slack tension-only threads,
     ``SLACK_CONTINUATION`` = 1, 0.1, 0.01, 0, each stage from the previous one: at slack = 1 there
@@ -133,7 +137,9 @@ def ramp(
         t_new = next_time(t, dt, span, t_end, stops)
         t0 = time.perf_counter()
         set_load(t_new)
-        if t_prev is not None:
+        if predictor == "tangent" and steps and solver.tangent_predict():
+            pass
+        elif t_prev is not None and predictor != "none":
             # Secant predictor u_n + (dt/dt_prev)(u_n - u_{n-1}).
             w = (t_new - t) / (t - t_prev)
             u_n.copy(u.vector)

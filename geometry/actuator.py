@@ -74,7 +74,8 @@ def region_of(y: float, z: float, tip: bool, wc: float, wf: float, wo: float, ts
 def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16.0, length_mm: float = 60.0,
                    cap_mm: float = 10.0, scl_thickness_mm: float = 1.0, fiber_layer_mm: float = 0.2,
                    fixation_mm: float = 0.0, cube_mm: float = 0.0,
-                   half: bool = True, axial_size_factor: float = 2.5, mesh_size_mm: float = 1.0) -> Tags:
+                   half: bool = True, axial_size_factor: float = 2.5, mesh_size_mm: float = 1.0,
+                   refine: int = 1) -> Tags:
     """Boxes of the cross-section grid x {fixation, bending segment, tip, cube}, fragmented and tagged.
 
     Along x: the fixation segment [-fixation_mm, 0] (same section, clamped on its outer surface by
@@ -108,7 +109,7 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
 
     # Structured divisions: axial curves by the axial size, cross-section ones by the mesh size.
     h_cross, h_axial = mesh_size_mm, axial_size_factor * mesh_size_mm
-    n_cells = transfinite(lambda dx, dy, dz: (dx, h_axial) if dx > max(dy, dz) else (max(dy, dz), h_cross))
+    n_cells = transfinite(lambda dx, dy, dz: (dx, h_axial) if dx > max(dy, dz) else (max(dy, dz), h_cross), refine)
 
     tol = 1e-6 * wo_mm
     facets: dict[str, list[int]] = {k: [] for k in ("cavity", "base", "tip", "bottom", "tip_bottom", "top", "side",

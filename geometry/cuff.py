@@ -80,7 +80,7 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
                chamber_height_mm: float = 190.0, gap_mm: float = 10.0, wall_mm: float = 1.0, base_mm: float = 3.0,
                depth_mm: float = 3.0, top_mm: float = 2.0, channel_width_mm: float = 6.0,
                symmetry: str = "quarter", thickness_size_mm: float = 3.0, periodic: bool = False,
-               mesh_size_mm: float = 4.0) -> Tags:
+               mesh_size_mm: float = 4.0, refine: int = 1) -> Tags:
     """Grid boxes of the solid cells, fragmented, meshed transfinitely and tagged."""
     import gmsh
 
@@ -138,7 +138,7 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
     # Structured divisions: in-plane curves by the mesh size, through-thickness ones by
     # thickness_size_mm (default: one element through each layer, P2 carries the bending).
     n_cells = transfinite(lambda dx, dy, dz: (dz, thickness_size_mm) if dz >= max(dx, dy)
-                          else (max(dx, dy), mesh_size_mm))
+                          else (max(dx, dy), mesh_size_mm), refine)
 
     # Facets by what lies on their other side.
     tol = 1e-6 * W

@@ -120,8 +120,8 @@ def expected_cells(tags: Tags, gmsh: Any, mesh_size_mm: float) -> int:
 
 
 def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int, gmsh: Any,
-              say: Callable[[str], None] | None = None) -> Tags:
-    tags = b.build(**dims, mesh_size_mm=mesh_size_mm) if b.takes_mesh_size else b.build(**dims)
+              say: Callable[[str], None] | None = None, refine: int = 1) -> Tags:
+    tags = b.build(**dims, mesh_size_mm=mesh_size_mm, refine=refine) if b.takes_mesh_size else b.build(**dims)
     cells = expected_cells(tags, gmsh, mesh_size_mm)
     need, have = cells * GMSH_BYTES_PER_CELL, physical_memory_bytes()
     if need > 0.5 * have:  # refuse before Gmsh allocates it (and the machine starts to swap)
@@ -132,7 +132,8 @@ def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int,
     mesh_options(gmsh, mesh_size_mm, order)
     with default_signals():
         if say is not None:
-            say(f"meshing '{b.name}' at {mesh_size_mm:g} mm: {'' if tags.cells_expected else 'about '}{cells:,} "
+            times = f" x{refine} divisions" if refine > 1 else ""
+            say(f"meshing '{b.name}' at {mesh_size_mm:g} mm{times}: {'' if tags.cells_expected else 'about '}{cells:,} "
                 f"cells, about {need / 2 ** 20:,.0f} MiB for Gmsh")
         gmsh.model.mesh.generate(3)
         if order > 1:
@@ -176,21 +177,25 @@ def _check_tags(b: Builder, dims: dict[str, Any], tags: Tags, gmsh: Any) -> None
 
 
 def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, comm: MPI.Comm = MPI.COMM_WORLD,
-                say: Callable[[str], None] | None = None):
+                say: Callable[[str], None] | None = None, refine: int = 1):
     """Mesh builder ``name`` on rank 0 and distribute it: (mesh, cell_tags, facet_tags, Tags).
-    ``say`` (rank 0) hears what is being meshed and its expected size."""
+    ``say`` (rank 0) hears what is being meshed and its expected size.  ``refine`` multiplies
+    every division of a structured builder (nested refinement, thin layers included)."""
     from dolfinx.io import gmshio
 
     b = builder(name)
     b.validate(**dims)
     if mesh_size_mm <= 0:
         raise GeometryError(f"fidelity.mesh_size_mm = {mesh_size_mm} must be positive")
+    if refine != 1 and not b.takes_mesh_size:
+        raise GeometryError(f"fidelity.refine = {refine}: geometry '{name}' is meshed unstructured; refine applies "
+                            "to the structured builders (actuator, cuff); give a smaller mesh_size_mm")
     tags: Tags | None = None
     error: str | None = None
     if comm.rank == 0:
         with gmsh_session(name) as gmsh:
             try:
-                tags = _generate(b, dims, mesh_size_mm, order, gmsh, say)
+                tags = _generate(b, dims, mesh_size_mm, order, gmsh, say, refine)
                 _check_tags(b, dims, tags, gmsh)
             except GeometryError as exc:
                 error = str(exc)
@@ -239,13 +244,14 @@ def folded_cells(mesh: Any) -> tuple[int, int]:
     return mesh.comm.allreduce(folded), mesh.comm.allreduce(n)
 
 
-def write_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, path: Path, fmt: str) -> Tags:
+def write_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, path: Path, fmt: str,
+               refine: int = 1) -> Tags:
     """Write the builder's mesh with its region and facet tags: msh (Gmsh), vtu or inp via meshio."""
     b = builder(name)
     b.validate(**dims)
     path.parent.mkdir(parents=True, exist_ok=True)
     with gmsh_session(name) as gmsh:
-        tags = _generate(b, dims, mesh_size_mm, order, gmsh)
+        tags = _generate(b, dims, mesh_size_mm, order, gmsh, refine=refine)
         _check_tags(b, dims, tags, gmsh)
         msh = path.with_suffix(".msh")
         gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)

@@ -28,16 +28,18 @@ def fragment_boxes(cells: Iterable[tuple[str, Box]]) -> dict[str, list[int]]:
     return volumes
 
 
-def transfinite(division: Callable[[float, float, float], tuple[float, float]]) -> int:
+def transfinite(division: Callable[[float, float, float], tuple[float, float]], refine: int = 1) -> int:
     """Every curve is one grid interval along one axis: ``division(dx, dy, dz)`` of its extents
-    gives (length, target size); the curve gets ceil(length / size) elements.  Returns the
+    gives (length, target size); the curve gets refine * ceil(length / size) elements, so
+    ``refine`` = 2, 3, ... are nested uniform refinements of the refine = 1 grid that divide the
+    thin layers too (a smaller size alone leaves a layer thinner than it one element).  Returns the
     number of tetrahedra the 3D mesh will have (six per hexahedron: every volume is a grid box
     whose three edge directions are divided the same way), known before meshing."""
     import gmsh
 
     def n(dx: float, dy: float, dz: float) -> int:
         length, h = division(dx, dy, dz)
-        return max(1, math.ceil(length / h - 1e-9))
+        return refine * max(1, math.ceil(length / h - 1e-9))
 
     for _, c in gmsh.model.getEntities(1):
         x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(1, c)

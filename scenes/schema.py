@@ -56,9 +56,19 @@ class Fidelity:
     # (Taylor-Hood, P<degree> / P<degree - 1>, so degree 2): free of volumetric locking as
     # kappa/mu grows, and its tangent takes a Schur-complement preconditioner (linear = "gamg").
     formulation: str = "displacement"
+    # The structured builders (actuator, cuff) give every grid interval refine x the divisions
+    # mesh_size_mm gives it: nested uniform refinements that divide the thin layers too.
+    refine: int = 1
+    # Newton's relative residual tolerance for this fidelity (0: the scene's solver.rtol).  A
+    # coarse mesh's discretization error is orders above what rtol = 1e-9 buys (docs/fidelity.md).
+    newton_rtol: float = 0.0
 
     def check(self, where: str) -> None:
         positive(f"{where}.mesh_size_mm", self.mesh_size_mm)
+        if isinstance(self.refine, bool) or not isinstance(self.refine, int) or not 1 <= self.refine <= 8:
+            fail(f"{where}.refine", f"{self.refine!r} must be an integer in 1..8")
+        if not (self.newton_rtol == 0.0 or 1e-14 <= self.newton_rtol <= 1e-2):
+            fail(f"{where}.newton_rtol", f"{self.newton_rtol} must be 0 (the solver's rtol) or in [1e-14, 1e-2]")
         if self.degree not in (1, 2):
             fail(f"{where}.degree", f"{self.degree} must be 1 or 2")
         if self.formulation not in ("displacement", "mixed"):
@@ -180,6 +190,12 @@ class SolverSpec:
     jacobian_reuse_ratio: float = 0.0
     # The load step grows by 1.5x after a solve of at most this many Newton iterations.
     easy_iterations: int = 5
+    # The Newton initial guess of a load step: "secant" extrapolates the last two converged
+    # states; "tangent" solves K du = -R(u_n, t_new) with the factorization the last step ended
+    # with (a back-substitution, no assembly of K): the linearized response to the load
+    # increment, which keeps stiff fibers near their linearized length where the secant's
+    # extrapolated rotation stretches them; "none" starts from u_n.
+    predictor: str = "secant"
     # The tangent's eigenvalues nearest zero computed after every converged step (fem.stability:
     # where the lowest crosses zero a limit or bifurcation point is recorded); 0 = none.
     stability_eigenvalues: int = 0

@@ -166,3 +166,20 @@ def test_span_is_the_deformed_outer_radius(tmp_path):
         assert r["span_x_mm"] == pytest.approx(r["outer_radius_mm"], rel=4e-5)
         assert r["wall_span_x_mm"] == r["span_x_mm"]
     assert s.steps[-1]["span_x_mm"] > 20.5  # it moved
+
+
+@pytest.mark.parametrize("case", ["tube_fiber", "tube_yeoh"])
+def test_tangent_predictor_reaches_the_same_state_in_fewer_newton_iterations(case, tmp_path):
+    """solver.predictor = "tangent" (u_n - K^-1 R(u_n, t_new), the last factorization): the
+    converged states are the same to the residual tolerance, and it needs fewer Newton
+    iterations than the secant predictor, whose extrapolation is not the linearized response."""
+    def predictor(kind):
+        def edit(d):
+            d["solver"] = {**d.get("solver", {}), "predictor": kind}
+        return edit
+    runs = {k: run(variant(case, edit=predictor(k)), tmp_path, k) for k in ("secant", "tangent")}
+    its = {k: json.loads((r.folder / "sidecar.json").read_text())["newton_iterations_total"] for k, r in runs.items()}
+    assert runs["tangent"].steps[-1]["inner_radius_mm"] == pytest.approx(
+        runs["secant"].steps[-1]["inner_radius_mm"], rel=1e-7)
+    assert runs["tangent"].error_rel < 1e-3
+    assert its["tangent"] < its["secant"], its

@@ -1,0 +1,509 @@
+"""``make pareto``: what each fidelity costs and how far it is from the converged answer.
+
+For every scene family (``FAMILIES``):
+
+1. **The reference.**  The family's scene at ``refine`` = 1, 2, 3: nested refinements of one
+   structured grid, each dividing every grid interval (the one-element fiber layer, inner wall,
+   SCL, cuff layers included) 1, 2, 3 times, so h = h1 / r through the thickness too.  P2,
+   degree-4 quadrature, Newton to rtol 1e-9.  From the three values of the key quantity, the
+   observed order p solves (f1 - f2) / (f2 - f3) = (1 - 2^-p) / (2^-p - 3^-p); the
+   Richardson-extrapolated value is f3 + (f3 - f2) / ((3/2)^p - 1) and its error estimate is
+   the grid-convergence index 1.25 |f_inf - f3| (Roache's safety factor for three grids).
+2. **The ladder.**  Points that vary the mesh (size, refinement), the element, the quadrature
+   degree, the Newton tolerance and the step control.  Each point records wall time, DOFs, Newton
+   iterations (total, median per accepted step), peak memory and its error against f_inf.
+3. **The presets.**  The case's own ``fast`` and ``accurate`` fidelities (``baseline`` is
+   ``fast`` as it was before this study re-chose it, kept as a point) run in the same invocation
+   on the same ranks, so every wall-time target is also a ratio against ``baseline``.
+
+Every point runs as its own ``mpirun -n NP python -m fem run`` on an overlay scene written to
+``results/pareto/scenes/<family>/<point>.toml``, one at a time (the wall times are not shared
+with another run).  A point whose folder already holds a finished run of the same scene text is
+read, not rerun.  Files: ``results/pareto/<family>.json``, ``<family>.png`` (error against wall
+time, log-log, the measured front, fast / accurate / baseline marked) and ``summary.md``.
+
+Each family models only what its quantities need: the free-bending ramp stops at 185 deg, the
+block-force ramp at 100 kPa, the cuff chamber's at 120 mmHg (the hold and the release of the
+cycle retrace it: the material is elastic and the run quasi-static).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .runner import run_many
+
+# ------------------------------------------------------------------------------------------
+# Quantities of interest from a run's history
+# ------------------------------------------------------------------------------------------
+
+
+def _quadratic_at(x: np.ndarray, y: np.ndarray, x0: float) -> float | None:
+    """y at x0 by the quadratic through the three samples nearest x0 (the histories are smooth
+    between load steps; linear interpolation would add an error of the step's size squared)."""
+    tol = 1e-9 * float(np.max(np.abs(x))) if len(x) else 0.0  # a step that landed on x0 up to rounding
+    if len(x) < 2 or not x[0] - tol <= x0 <= x[-1] + tol:
+        return None
+    if len(x) == 2:
+        return float(np.interp(x0, x, y))
+    i = int(np.clip(np.searchsorted(x, x0), 1, len(x) - 1))  # x[i - 1] <= x0 <= x[i]
+    # the bracketing pair and the nearer of its two neighbours
+    j = i - 2 if i == len(x) - 1 or (i >= 2 and x0 - x[i - 2] < x[i + 1] - x0) else i - 1
+    j = min(max(0, j), len(x) - 3)
+    xs, ys = x[j:j + 3], y[j:j + 3]
+    return float(np.polyval(np.polyfit(xs - x0, ys, 2), 0.0))
+
+
+def crossing(p: np.ndarray, y: np.ndarray, level: float) -> float | None:
+    """The pressure where y (increasing) first reaches ``level``: the root of the quadratic
+    through the samples around the crossing."""
+    above = np.flatnonzero(y >= level)
+    if above.size == 0 or above[0] == 0:
+        return None
+    i = int(above[0])
+    j = min(max(0, i - 2 if i >= 2 else 0), len(p) - 3) if len(p) >= 3 else 0
+    if len(p) < 3:
+        return float(np.interp(level, y[i - 1:i + 1], p[i - 1:i + 1]))
+    c = np.polyfit(p[j:j + 3], y[j:j + 3] - level, 2)
+    roots = [r.real for r in np.roots(c) if abs(r.imag) < 1e-12 and p[i - 1] - 1e-9 <= r.real <= p[i] + 1e-9]
+    return float(roots[0]) if roots else float(np.interp(level, y[i - 1:i + 1], p[i - 1:i + 1]))
+
+
+def _series(history: list[dict[str, Any]], x: str, y: str) -> tuple[np.ndarray, np.ndarray]:
+    return (np.array([0.0] + [s[x] for s in history]), np.array([0.0] + [s[y] for s in history]))
+
+
+def free_qois(history: list[dict[str, Any]]) -> dict[str, float | None]:
+    p, a = _series(history, "pressure_kPa", "tip_angle_deg")
+    return {"p180_kPa": crossing(p, a, 180.0), "angle_deg_at_40kPa": _quadratic_at(p, a, 40.0),
+            "angle_deg_at_100kPa": _quadratic_at(p, a, 100.0)}
+
+
+def short_qois(history: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The 10 mm segment of the order study: its tip angle at 40 kPa."""
+    p, a = _series(history, "pressure_kPa", "tip_angle_deg")
+    return {"angle_deg_at_40kPa": _quadratic_at(p, a, 40.0)}
+
+
+def block_qois(history: list[dict[str, Any]]) -> dict[str, float | None]:
+    p, f = _series(history, "pressure_kPa", "block_force_N")
+    _, d = _series(history, "pressure_kPa", "max_deflection_mm")
+    return {"block_force_N_at_75kPa": _quadratic_at(p, f, 75.0), "block_force_N_at_25kPa": _quadratic_at(p, f, 25.0),
+            "max_deflection_mm_at_75kPa": _quadratic_at(p, np.abs(d), 75.0)}
+
+
+def cuff_qois(history: list[dict[str, Any]]) -> dict[str, float | None]:
+    p, z = _series(history, "pressure_mmHg", "inflation_mm")
+    return {"inflation_mm_at_120mmHg": _quadratic_at(p, z, 120.0), "inflation_mm_at_60mmHg": _quadratic_at(p, z, 60.0)}
+
+
+# ------------------------------------------------------------------------------------------
+# Families and their ladders
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Point:
+    """One fidelity: the [fidelity] table (None: the case's own preset of that name) and the
+    [solver] keys it changes."""
+
+    label: str
+    fidelity: dict[str, Any] | None = None
+    solver: dict[str, Any] = field(default_factory=dict)
+    preset: str = ""  # run the case's own [fidelity.<preset>] instead of ``fidelity``
+    geometry: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class OrderStudy:
+    """Where the finest nested level of a family is out of reach: the same section, materials
+    and grid on a shorter model (``overlay``; the bending actuators: a 10 mm bending segment to
+    40 kPa), at refine 1, 2, 3, give the observed order that extrapolates the family's two
+    levels (with the two-grid safety factor 3: the order is not observed on the family itself)."""
+
+    case: str
+    overlay: str
+    key: str
+    qois: Callable[[list[dict[str, Any]]], dict[str, float | None]]
+    name: str = "order"
+
+
+@dataclass(frozen=True)
+class Family:
+    case: str
+    key: str
+    qois: Callable[[list[dict[str, Any]]], dict[str, float | None]]
+    grid: dict[str, Any]  # the level-1 grid of the reference (mesh_size_mm and step control)
+    overlay: str  # TOML the family adds to the case (its stop, ...)
+    ladder: tuple[Point, ...]
+    reference_solver: dict[str, Any] = field(default_factory=dict)
+    levels: tuple[int, ...] = (1, 2, 3)
+    order_study: OrderStudy | None = None
+    why_levels: str = ""  # why a family stops at two levels (measured cost of the third)
+
+
+# Today's solver settings of the bending scenes (before this study) and the measured better ones:
+# no chord steps, the tangent predictor.  Newton tolerances: TIGHT for references, 1e-6 where the
+# discretization error is far larger (the fidelity's newton_rtol).
+OLD_BENDING_SOLVER = {"rtol": 1e-9, "jacobian_reuse_ratio": 0.2, "predictor": "secant"}
+NEW_SOLVER = {"jacobian_reuse_ratio": 0.0, "predictor": "tangent"}
+TIGHT = {"rtol": 1e-9, **NEW_SOLVER}
+P2Q2 = {"degree": 2, "quadrature_degree": 2, "geometry_order": 1}
+P2Q4 = {"degree": 2, "quadrature_degree": 4, "geometry_order": 1}
+BENDING_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.05}
+REFERENCE_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.02}
+LOOSE = {"newton_rtol": 1e-6}
+
+
+def _bending_ladder() -> tuple[Point, ...]:
+    """The fast and accurate presets before this study (baseline, accurate_before) and the
+    scenes' presets now, then one lever at a time from the baseline (chord steps off, the
+    tangent predictor, the looser Newton tolerance), then mesh, quadrature, element."""
+    h4 = {"mesh_size_mm": 4.0, **BENDING_STEPS}
+    return (
+        Point("baseline", {**h4, **P2Q2}, OLD_BENDING_SOLVER),
+        Point("accurate_before", {"mesh_size_mm": 2.0, **P2Q4, **BENDING_STEPS, "dt_max": 0.03}, OLD_BENDING_SOLVER),
+        Point("fast", preset="fast"),
+        Point("accurate", preset="accurate"),
+        Point("lever_no_chord", {**h4, **P2Q2}, {**OLD_BENDING_SOLVER, "jacobian_reuse_ratio": 0.0}),
+        Point("lever_tangent", {**h4, **P2Q2}, TIGHT),
+        Point("h4_q2", {**h4, **P2Q2, **LOOSE}, NEW_SOLVER),
+        Point("h4_q4", {**h4, **P2Q4, **LOOSE}, NEW_SOLVER),
+        Point("h4_q2_axial12", {**h4, **P2Q2, **LOOSE}, NEW_SOLVER, geometry={"axial_size_factor": 3.0}),
+        Point("h2_q2", {"mesh_size_mm": 2.0, **P2Q2, **BENDING_STEPS, **LOOSE}, NEW_SOLVER),
+        Point("h4r2_p1", {**h4, "refine": 2, "degree": 1, "quadrature_degree": 2, "geometry_order": 1, **LOOSE},
+              NEW_SOLVER),
+        # twice the divisions across (every thin layer two elements thick), the same 8 mm along
+        Point("h4r2_axial8_q2", {**h4, "refine": 2, **P2Q2, **LOOSE}, NEW_SOLVER,
+              geometry={"axial_size_factor": 4.0}),
+    )
+
+
+BENDING_WHY = ("refine = 3 (316,677 DOFs) costs 87 s and 12.7 GB per MUMPS factorization on 2 ranks (measured, "
+               "fem.linear_probe), about 200 factorizations for the path: some 5 h; GAMG does not converge on the "
+               "actuator (results/scaling)")
+SHORT = OrderStudy(
+    case="cases/bending/8-10-16_dragon_skin_10_free.toml", name="bending_short_segment",
+    overlay='[geometry]\nlength_mm = 10.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 39.999\n',
+    key="angle_deg_at_40kPa", qois=short_qois)
+
+FAMILIES: dict[str, Family] = {
+    "bending_free": Family(
+        case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
+        grid={"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS}, overlay="", ladder=_bending_ladder(),
+        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BENDING_WHY),
+    "bending_block": Family(
+        case="cases/bending/8-10-16_dragon_skin_10_block.toml", key="block_force_N_at_75kPa", qois=block_qois,
+        grid={"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS},
+        overlay='[[stop]]\nqoi = "block_force_N"\nbelow = 0.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 99.999\n',
+        ladder=tuple(p for p in _bending_ladder() if p.label in ("baseline", "accurate_before", "fast", "accurate",
+                                                                 "h4_q2", "h2_q2", "h4r2_axial8_q2")),
+        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BENDING_WHY),
+    "cuff_chamber": Family(
+        case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
+        grid={"mesh_size_mm": 8.0, **P2Q4, "dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25},
+        overlay='[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n',
+        ladder=(
+            Point("baseline", {"mesh_size_mm": 4.0, **P2Q2, "dt_initial": 0.022727, "dt_min": 1e-4,
+                               "dt_max": 0.022727}),
+            Point("fast", preset="fast"),
+            Point("accurate", preset="accurate"),
+            Point("h8_q2_big", {"mesh_size_mm": 8.0, **P2Q2, "dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25,
+                                **LOOSE}, NEW_SOLVER),
+            Point("h6_q2_big", {"mesh_size_mm": 6.0, **P2Q2, "dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25,
+                                **LOOSE}, NEW_SOLVER),
+            Point("h4_q2_big", {"mesh_size_mm": 4.0, **P2Q2, "dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25,
+                                **LOOSE}, NEW_SOLVER),
+        ),
+        reference_solver={"rtol": 1e-9}),
+}
+LEVELS = (1, 2, 3)
+
+
+# ------------------------------------------------------------------------------------------
+# Richardson extrapolation
+# ------------------------------------------------------------------------------------------
+
+
+def observed_order(f: tuple[float, float, float], r: tuple[int, int, int] = LEVELS) -> float | None:
+    """p with (f1 - f2) / (f2 - f3) = (h1^p - h2^p) / (h2^p - h3^p), h_i = 1 / r_i (bisection
+    on p in (0.05, 12)); None if the differences do not decrease monotonically (no asymptotic
+    range)."""
+    d12, d23 = f[0] - f[1], f[1] - f[2]
+    if d12 == 0 or d23 == 0 or (d12 > 0) != (d23 > 0) or abs(d23) >= abs(d12):
+        return None
+    h = [1.0 / x for x in r]
+    target = d12 / d23
+
+    def g(p: float) -> float:
+        return (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - target
+
+    lo, hi = 0.05, 12.0
+    if g(lo) * g(hi) > 0:
+        return None
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if g(lo) * g(mid) <= 0:
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
+def richardson(f: tuple[float, float, float], r: tuple[int, int, int] = LEVELS) -> dict[str, Any]:
+    """The observed order, the extrapolated value and the GCI error estimate of the finest."""
+    p = observed_order(f, r)
+    if p is None:  # no asymptotic range: the finest value, its last change as the error estimate
+        return {"observed_order": None, "extrapolated": f[2], "error_estimate": abs(f[2] - f[1]),
+                "error_estimate_rel": abs(f[2] - f[1]) / abs(f[2]), "note": "differences not monotone: no order"}
+    return {"observed_order": p, **extrapolate(f[1], f[2], r[2] / r[1], p, 1.25)}
+
+
+def extrapolate(f_coarse: float, f_fine: float, ratio: float, p: float, safety: float) -> dict[str, float]:
+    """Richardson from two levels h and h / ratio at order p; the GCI with ``safety`` (Roache:
+    1.25 where the order is observed on three grids, 3 where it is not observed on these)."""
+    f_inf = f_fine + (f_fine - f_coarse) / (ratio ** p - 1.0)
+    gci = safety * abs(f_inf - f_fine)
+    return {"extrapolated": f_inf, "error_estimate": gci, "error_estimate_rel": gci / abs(f_inf),
+            "finest_error_rel": abs(f_fine / f_inf - 1.0), "safety_factor": safety}
+
+
+# ------------------------------------------------------------------------------------------
+# Scenes, runs, records
+# ------------------------------------------------------------------------------------------
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
+
+
+def overlay(case: str, extra: str, name: str, fidelity: dict[str, Any] | None, solver: dict[str, Any],
+            geometry: dict[str, Any] | None = None) -> str:
+    """The TOML of one point: the case, the family's ``extra`` TOML, [geometry], [fidelity.point],
+    [solver]."""
+    text = f'[scene]\nextends = "{Path(case).resolve()}"\nname = "{name}"\n\n{extra}'
+    if geometry:
+        text += "\n[geometry]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in geometry.items())
+    if fidelity is not None:
+        fid = {k: v for k, v in fidelity.items() if k != "thickness_size_mm"}
+        text += "\n[fidelity.point]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in fid.items())
+    if solver:
+        text += "\n[solver]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in solver.items())
+    return text
+
+
+def jobs(family: str, fam: Family, out: Path) -> list[tuple[str, Path, Path, str]]:
+    """(label, scene file, run folder, fidelity) of the reference levels, the order study's
+    levels (``order_r1``..: shared by the families that borrow it) and the ladder."""
+    made = []
+
+    def add(group: str, label: str, text: str, fid_name: str) -> None:
+        path = out / "scenes" / group / f"{label}.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+        made.append((label, path, out / "runs" / group / label, fid_name))
+
+    for r in fam.levels:
+        add(family, f"reference_r{r}", overlay(fam.case, fam.overlay, f"{family}_reference_r{r}",
+                                               {**fam.grid, "refine": r}, fam.reference_solver), "point")
+    if fam.order_study is not None:
+        st = fam.order_study
+        for r in LEVELS:
+            add(st.name, f"order_r{r}", overlay(st.case, st.overlay, f"{st.name}_r{r}", {**fam.grid, "refine": r},
+                                                fam.reference_solver), "point")
+    for pt in fam.ladder:
+        add(family, pt.label, overlay(fam.case, fam.overlay, f"{family}_{pt.label}",
+                                      None if pt.preset else pt.fidelity, pt.solver, pt.geometry),
+            pt.preset or "point")
+    return made
+
+
+def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | None) -> dict[str, Any]:
+    hist = rec.get("history", [])
+    its = [s.get("newton_iterations", 0) for s in hist]
+    row: dict[str, Any] = {
+        "label": label, "status": rec.get("status", rec.get("error")), "wall_s": round(rec["wall_s"], 2),
+        "solve_s": rec.get("solve_s"), "dofs": rec.get("dofs"), "ranks": rec.get("ranks"),
+        "newton_iterations": rec.get("newton_iterations"), "steps": rec.get("steps"),
+        "median_newton_per_step": statistics.median(its) if its else None,
+        **({k: v for k, v in fam.qois(hist).items()} if hist else {}),
+    }
+    if side is not None:
+        fid = side.get("fidelity", {})
+        row.update(fidelity={k: fid.get(k) for k in ("name", "mesh_size_mm", "refine", "degree", "quadrature_degree",
+                                                      "formulation", "dt_initial", "dt_max")},
+                   solver={k: side["solver"]["spec"].get(k)
+                           for k in ("rtol", "jacobian_reuse_ratio", "easy_iterations")},
+                   peak_memory_MiB=round(side.get("memory", {}).get("peak_rss_MiB_sum", 0.0), 1),
+                   failed_steps=side.get("failed_steps"))
+    return row
+
+
+def _sidecar(folder: Path) -> dict[str, Any] | None:
+    from .runner import result_dir
+
+    try:
+        return json.loads((result_dir(folder) / "sidecar.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def front(points: list[dict[str, Any]]) -> list[str]:
+    """Labels of the points no other point beats in both wall time and error."""
+    ok = [p for p in points if isinstance(p.get("error_rel"), float)]
+    return [p["label"] for p in sorted(ok, key=lambda p: p["wall_s"])
+            if not any(q["wall_s"] <= p["wall_s"] and q["error_rel"] < p["error_rel"] or
+                       q["wall_s"] < p["wall_s"] and q["error_rel"] <= p["error_rel"] for q in ok)]
+
+
+def _reference(fam: Family, rows: list[dict[str, Any]], key: str, qois: Callable) -> dict[str, Any]:
+    """The family's reference for quantity ``key``: Richardson on its levels, with the order
+    observed on them (three levels) or borrowed from the order study (two levels)."""
+    refs = [next((r for r in rows if r["label"] == f"reference_r{lv}"), None) for lv in fam.levels]
+    values = [r.get(key) if r else None for r in refs]
+    if not all(isinstance(v, float) for v in values):
+        return {"values": values, "note": "a reference level did not reach the quantity"}
+    out: dict[str, Any] = {"levels": list(fam.levels), "values": values, "dofs": [r["dofs"] for r in refs]}
+    if len(values) == 3:
+        return {**out, **richardson((values[0], values[1], values[2]), (fam.levels[0], fam.levels[1], fam.levels[2]))}
+    st = fam.order_study
+    order = [next((r for r in rows if r["label"] == f"order_r{lv}"), {}).get(st.key) for lv in LEVELS] if st else []
+    study = richardson(tuple(order)) if order and all(isinstance(v, float) for v in order) else {}
+    p = study.get("observed_order")
+    out["order_study"] = {"name": st.name if st else None, "key": st.key if st else None, "values": order, **study}
+    out["why_two_levels"] = fam.why_levels
+    if p is None:
+        return {**out, "observed_order": None, "extrapolated": values[-1],
+                "error_estimate": abs(values[-1] - values[0]), "error_estimate_rel": abs(values[-1] / values[0] - 1),
+                "note": "no order: the finest level, its change from the coarser as the error estimate"}
+    # the order is observed on the order study, not on these two levels: Roache's two-grid factor 3
+    return {**out, "observed_order": p, "order_from": st.name,
+            **extrapolate(values[0], values[1], fam.levels[1] / fam.levels[0], p, 3.0)}
+
+
+def analyse(family: str, fam: Family, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    result: dict[str, Any] = {"family": family, "case": fam.case, "key": fam.key, "levels": list(fam.levels)}
+    result["reference"] = _reference(fam, rows, fam.key, fam.qois)
+    result["other_quantities"] = {q: _reference(fam, rows, q, fam.qois) for q in fam.qois([]) if q != fam.key}
+    f_inf = result["reference"].get("extrapolated")
+    ladder = [r for r in rows if not r["label"].startswith("order_")]
+    for r in ladder:
+        v = r.get(fam.key)
+        r["error_rel"] = abs(v / f_inf - 1.0) if isinstance(v, float) and isinstance(f_inf, float) else None
+    result["points"] = ladder
+    result["order_study_points"] = [r for r in rows if r["label"].startswith("order_")]
+    result["front"] = front([r for r in ladder if not r["label"].startswith("reference")])
+    base = next((r for r in ladder if r["label"] == "baseline"), None)
+    for r in ladder:
+        if base and base.get("wall_s"):
+            r["wall_vs_baseline"] = round(r["wall_s"] / base["wall_s"], 3)
+    return result
+
+
+def figure(result: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = [p for p in result["points"] if isinstance(p.get("error_rel"), float) and p["error_rel"] > 0]
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for p in pts:
+        ref = p["label"].startswith("reference")
+        ax.loglog(p["wall_s"], p["error_rel"], "s" if ref else "o", color="grey" if ref else "C0")
+        ax.annotate(p["label"], (p["wall_s"], p["error_rel"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    fr = [p for p in pts if p["label"] in result["front"]]
+    if fr:
+        ax.loglog([p["wall_s"] for p in fr], [p["error_rel"] for p in fr], "-", color="C1", label="measured front")
+    for name, style in (("baseline", "kx"), ("fast", "r*"), ("accurate", "g*")):
+        p = next((q for q in pts if q["label"] == name), None)
+        if p:
+            ax.loglog(p["wall_s"], p["error_rel"], style, markersize=12, label=name)
+    ref = result.get("reference", {})
+    if ref.get("error_estimate_rel"):
+        ax.axhline(ref["error_estimate_rel"], ls=":", color="grey", label="reference's error estimate")
+    ax.set_xlabel("wall time (s)")
+    ax.set_ylabel(f"relative error of {result['key']}")
+    ax.set_title(f"{result['family']}: error against the extrapolated reference")
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def summary_md(results: list[dict[str, Any]]) -> str:
+    lines = ["# The speed-accuracy trade (make pareto)", ""]
+    for res in results:
+        ref = res.get("reference", {})
+        lines += [f"## {res['family']} ({res['case']}): {res['key']}", ""]
+        if "extrapolated" in ref:
+            order = f"{ref['observed_order']:.2f}" if ref.get("observed_order") else "none"
+            lines += [f"Reference (refine 1, 2, 3: {', '.join(f'{v:.5g}' for v in ref['values'])} at "
+                      f"{', '.join(f'{d:,}' for d in ref['dofs'])} DOFs): observed order {order}, extrapolated "
+                      f"{ref['extrapolated']:.5g}, error estimate (GCI) {100 * ref['error_estimate_rel']:.2f} %.", ""]
+        lines += ["| point | front | DOFs | wall s | x baseline | Newton its | median/step | error % |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for p in res["points"]:
+            err = f"{100 * p['error_rel']:.3f}" if isinstance(p.get("error_rel"), float) else "-"
+            lines.append(f"| {p['label']} | {'*' if p['label'] in res['front'] else ''} | {p.get('dofs') or '-'} | "
+                         f"{p['wall_s']} | {p.get('wall_vs_baseline', '-')} | {p.get('newton_iterations', '-')} | "
+                         f"{p.get('median_newton_per_step', '-')} | {err} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m studies.pareto", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("results/pareto"))
+    ap.add_argument("--np", type=int, default=2, help="ranks of every run")
+    ap.add_argument("--only", nargs="*", choices=sorted(FAMILIES), help="families to run (default: all)")
+    ap.add_argument("--skip-reference", action="store_true", help="the ladder only (errors need the reference)")
+    ap.add_argument("--levels", type=int, nargs="+", help="reference levels to run instead of each family's own "
+                    "(e.g. 1 2: cheaper, and without a third level no order is observed)")
+    ap.add_argument("--points", nargs="+", help="ladder points to run (default: all)")
+    args = ap.parse_args(argv)
+    results = []
+    failed = []
+    for family in args.only or FAMILIES:
+        fam = FAMILIES[family]
+        if args.levels:
+            fam = dataclasses.replace(fam, levels=tuple(args.levels))
+        if args.points:
+            fam = dataclasses.replace(fam, ladder=tuple(p for p in fam.ladder if p.label in args.points))
+        made = jobs(family, fam, args.out)
+        if args.skip_reference:
+            made = [m for m in made if not m[0].startswith("reference")]
+        print(f"{family}: {len(made)} runs", flush=True)
+        recs = run_many([(scene, folder, fid) for _, scene, folder, fid in made], workers=1, ranks=args.np,
+                        fields=False)
+        rows = [record(label, rec, fam, _sidecar(folder)) for (label, _, folder, _), rec in zip(made, recs)]
+        failed += [f"{family}/{r['label']}: {r['status']}" for r in rows if r["status"] not in ("completed", "stopped")]
+        res = analyse(family, fam, rows)
+        (args.out / f"{family}.json").write_text(json.dumps(res, indent=1))
+        figure(res, args.out / f"{family}.png")
+        results.append(res)
+        print(f"wrote {args.out / (family + '.json')}, {family}.png", flush=True)
+    (args.out / "summary.md").write_text(summary_md(results))
+    for f in failed:
+        print(f"error: {f}", file=sys.stderr)
+    print(f"wrote {args.out / 'summary.md'}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""The speed-accuracy study (studies/pareto.py) and the nested refinement it rests on
+(``fidelity.refine``): Richardson extrapolation against a known expansion, the history
+interpolants against polynomials, the refined grid against hand counts, and the study's
+pipeline on a small scene."""
+
+import json
+
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem
+from mpi4py import MPI
+
+from geometry import GeometryError, create_mesh
+from studies import pareto
+
+
+@pytest.mark.parametrize("p", [1.0, 2.0, 3.5])
+def test_richardson_recovers_order_and_limit_of_an_exact_expansion(p):
+    """f(h) = f_inf + C h^p on h = 1, 1/2, 1/3: the order and the limit come back exactly."""
+    f = tuple(7.0 - 0.8 * (1.0 / r) ** p for r in pareto.LEVELS)
+    res = pareto.richardson(f)
+    assert res["observed_order"] == pytest.approx(p, rel=1e-8)
+    assert res["extrapolated"] == pytest.approx(7.0, rel=1e-10)
+    assert res["error_estimate"] == pytest.approx(1.25 * abs(7.0 - f[2]), rel=1e-6)
+
+
+def test_richardson_with_a_higher_order_term_estimates_the_error_it_makes():
+    """With a second term the estimate is not exact, but the GCI bounds the finest level's
+    true error (the reason for the safety factor)."""
+    f = tuple(3.0 + 0.5 / r ** 2 + 0.2 / r ** 3 for r in pareto.LEVELS)
+    res = pareto.richardson(f)
+    assert 2.0 < res["observed_order"] < 3.0
+    assert abs(f[2] - 3.0) <= res["error_estimate"] + abs(res["extrapolated"] - 3.0)
+    assert abs(res["extrapolated"] - 3.0) < 0.2 * abs(f[2] - 3.0)
+
+
+def test_richardson_refuses_an_order_where_differences_grow_or_change_sign():
+    assert pareto.observed_order((1.0, 1.1, 1.05)) is None  # oscillating
+    assert pareto.observed_order((1.0, 1.1, 1.3)) is None  # growing
+    res = pareto.richardson((1.0, 1.1, 1.05))
+    assert res["observed_order"] is None and res["error_estimate"] == pytest.approx(0.05)
+
+
+def test_history_interpolants_are_exact_on_quadratics():
+    """The key quantities come from the load steps by a local quadratic: exact on a quadratic
+    history whatever the step sizes (linear interpolation is not)."""
+    p = np.array([0.0, 3.0, 7.5, 20.0, 41.0, 70.0, 95.0, 130.0])
+    y = 0.01 * p ** 2 + 0.3 * p
+    for x0 in (5.0, 40.0, 100.0, 129.0):
+        assert pareto._quadratic_at(p, y, x0) == pytest.approx(0.01 * x0 ** 2 + 0.3 * x0, rel=1e-12)
+    level = 0.01 * 111.0 ** 2 + 0.3 * 111.0
+    assert pareto.crossing(p, y, level) == pytest.approx(111.0, rel=1e-12)
+    assert abs(np.interp(level, y, p) - 111.0) > 0.5  # what linear interpolation would give
+    assert pareto._quadratic_at(p, y, 131.0) is None and pareto.crossing(p, y, 1e6) is None
+    # a last step that landed on the target up to rounding (119.99999999999999 mmHg) reaches it
+    q = np.array([0.0, 48.26, 96.52, 119.99999999999999])
+    assert pareto._quadratic_at(q, q ** 2, 120.0) == pytest.approx(14400.0, rel=1e-12)
+
+
+def test_front_keeps_only_points_nothing_beats():
+    pts = [{"label": "a", "wall_s": 10, "error_rel": 0.1}, {"label": "b", "wall_s": 20, "error_rel": 0.01},
+           {"label": "c", "wall_s": 30, "error_rel": 0.05}, {"label": "d", "wall_s": 5, "error_rel": None}]
+    assert pareto.front(pts) == ["a", "b"]
+
+
+def test_refine_divides_every_grid_interval_including_the_thin_layers():
+    """refine = 2 on the actuator's grid: 8x the tetrahedra, the same volumes, and the 0.5 mm
+    fiber layer two elements thick (its cells are half as tall: 2x the cells per section)."""
+    dims = {"length_mm": 20.0, "cap_mm": 4.0, "fiber_layer_mm": 0.5, "half": True}
+    counts, fiber = [], []
+    for r in (1, 2):
+        mesh, ct, ft, tags = create_mesh("actuator", dims, 4.0, 1, refine=r)
+        dx = ufl.Measure("dx", domain=mesh, subdomain_data=ct)
+        counts.append(MPI.COMM_WORLD.allreduce(mesh.topology.index_map(3).size_local))
+        fiber.append(MPI.COMM_WORLD.allreduce(int((ct.values == tags.cells["fiber"]).sum())))
+        vol = MPI.COMM_WORLD.allreduce(fem.assemble_scalar(fem.form(1.0 * dx(tags.cells["fiber"]))))
+        assert vol == pytest.approx(0.5 * (10.0 ** 2 - 9.0 ** 2) * 20.0, rel=1e-10)
+    assert counts[1] == 8 * counts[0]
+    assert fiber[1] == 8 * fiber[0]
+
+
+def test_refine_on_an_unstructured_builder_is_refused_by_name():
+    with pytest.raises(GeometryError, match="fidelity.refine = 2"):
+        create_mesh("tube", {"inner_radius_mm": 2.0, "outer_radius_mm": 4.0, "height_mm": 4.0}, 2.0, 1, refine=2)
+
+
+def test_refine_out_of_range_is_one_line_naming_the_field(tmp_path):
+    from scenes import SceneError, load_scene
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(f'[scene]\nextends = "{pareto.Path("cases/tube_neohooke.toml").resolve()}"\n'
+                     '[fidelity.fast]\nmesh_size_mm = 2.0\nrefine = 0\n')
+    with pytest.raises(SceneError, match=r"fidelity\.fast\.refine.*0 must be an integer in 1\.\.8"):
+        load_scene(scene)
+
+
+def test_overlay_is_a_loadable_scene_with_the_point_fidelity(tmp_path):
+    from scenes import load_scene
+
+    fam = pareto.FAMILIES["cuff_chamber"]
+    jobs = pareto.jobs("cuff_chamber", fam, tmp_path)
+    labels = [j[0] for j in jobs]
+    assert labels[:3] == ["reference_r1", "reference_r2", "reference_r3"] and "baseline" in labels
+    scene = load_scene(jobs[2][1])
+    fid = scene.fidelity("point")
+    assert fid.refine == 3 and fid.quadrature_degree == 4 and scene.solver.rtol == 1e-9
+    assert [s.qoi for s in scene.stop] == ["pressure_mmHg"]
+    base = load_scene(next(j for j in jobs if j[0] == "baseline")[1])
+    assert base.fidelity("fast") == load_scene(fam.case).fidelity("fast")
+
+
+@pytest.mark.slow
+def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
+    """A family of cheap points through the whole pipeline: one 16 x 30 mm cuff chamber, P1 at
+    16 mm (a few thousand DOFs at refine = 3), three reference levels and two ladder points.
+    The JSON has the reference's order and extrapolation, every point's error, the front, and
+    the figure exists."""
+    small = '[geometry]\nchamber_width_mm = 16.0\nchamber_height_mm = 30.0\n\n'
+    p1 = {"mesh_size_mm": 16.0, "degree": 1, "quadrature_degree": 2, "geometry_order": 1,
+          "dt_initial": 0.25, "dt_min": 1e-3, "dt_max": 0.25}
+    fam = pareto.Family(
+        case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=pareto.cuff_qois, grid=p1,
+        overlay=small + pareto.FAMILIES["cuff_chamber"].overlay,
+        ladder=(pareto.Point("loose", {**p1, "newton_rtol": 1e-5}),
+                pareto.Point("baseline", {**p1, "dt_initial": 0.1, "dt_max": 0.1})),
+        reference_solver={"rtol": 1e-9})
+    monkeypatch.setattr(pareto, "FAMILIES", {"tiny": fam})
+    assert pareto.main(["--out", str(tmp_path), "--np", "1"]) == 0
+    res = json.loads((tmp_path / "tiny.json").read_text())
+    ref = res["reference"]
+    assert len(ref["values"]) == 3 and ref["dofs"][0] < ref["dofs"][1] < ref["dofs"][2]
+    assert all(0.05 < v < 20.0 for v in ref["values"])  # mm of inflation at 120 mmHg
+    assert isinstance(ref["extrapolated"], float) and ref["error_estimate"] >= 0
+    pts = {p["label"]: p for p in res["points"]}
+    errors = [pts[f"reference_r{r}"]["error_rel"] for r in (1, 2, 3)]
+    assert errors[0] > errors[1] > errors[2]  # refinement converges toward the extrapolated value
+    # the looser Newton tolerance on the level-1 grid moves the answer far less than the mesh does
+    loose, r1 = pts["loose"]["inflation_mm_at_120mmHg"], pts["reference_r1"]["inflation_mm_at_120mmHg"]
+    assert loose == pytest.approx(r1, rel=1e-5) and pts["loose"]["wall_vs_baseline"] > 0
+    assert pts["loose"]["fidelity"]["refine"] == 1 and pts["reference_r3"]["fidelity"]["refine"] == 3
+    assert res["front"] and (tmp_path / "tiny.png").stat().st_size > 1000
+    assert "tiny" in (tmp_path / "summary.md").read_text()
+
+
+def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
+    """docs/fidelity.md and the scene file state the errors of h4_q2 and h2_q2 as the errors of
+    the DS10 8-10-16 fast and accurate presets: they must be the same fidelity and solver."""
+    from scenes import load_scene
+
+    fam = pareto.FAMILIES["bending_free"]
+    scenes = {label: load_scene(path) for label, path, _, _ in pareto.jobs("bending_free", fam, tmp_path)}
+    case = load_scene(fam.case)
+    for preset, point in (("fast", "h4_q2"), ("accurate", "h2_q2")):
+        assert case.fidelity(preset) == scenes[point].fidelity("point"), preset
+        assert case.solver == scenes[point].solver, preset
+    before = scenes["baseline"]
+    assert before.fidelity("point").newton_rtol == 0.0 and before.solver.jacobian_reuse_ratio == 0.2
