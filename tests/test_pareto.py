@@ -14,6 +14,8 @@ from mpi4py import MPI
 from geometry import GeometryError, create_mesh
 from studies import pareto
 
+from conftest import ROOT
+
 
 @pytest.mark.parametrize("p", [1.0, 2.0, 3.5])
 def test_richardson_recovers_order_and_limit_of_an_exact_expansion(p):
@@ -89,7 +91,7 @@ def test_refine_out_of_range_is_one_line_naming_the_field(tmp_path):
     from scenes import SceneError, load_scene
 
     scene = tmp_path / "s.toml"
-    scene.write_text(f'[scene]\nextends = "{pareto.Path("cases/tube_neohooke.toml").resolve()}"\n'
+    scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "tube_neohooke.toml"}"\n'
                      '[fidelity.fast]\nmesh_size_mm = 2.0\nrefine = 0\n')
     with pytest.raises(SceneError, match=r"fidelity\.fast\.refine.*0 must be an integer in 1\.\.8"):
         load_scene(scene)
