@@ -453,9 +453,14 @@ def summary_md(results: list[dict[str, Any]]) -> str:
         lines += [f"## {res['family']} ({res['case']}): {res['key']}", ""]
         if "extrapolated" in ref:
             order = f"{ref['observed_order']:.2f}" if ref.get("observed_order") else "none"
-            lines += [f"Reference (refine 1, 2, 3: {', '.join(f'{v:.5g}' for v in ref['values'])} at "
-                      f"{', '.join(f'{d:,}' for d in ref['dofs'])} DOFs): observed order {order}, extrapolated "
-                      f"{ref['extrapolated']:.5g}, error estimate (GCI) {100 * ref['error_estimate_rel']:.2f} %.", ""]
+            levels = ", ".join(str(r) for r in ref["levels"])
+            how = (f"GCI, safety factor {ref['safety_factor']:g}" if "safety_factor" in ref
+                   else "the change between the last two levels")
+            source = f" (order from {ref['order_from']})" if ref.get("order_from") else ""
+            lines += [f"Reference (refine {levels}: {', '.join(f'{v:.5g}' for v in ref['values'])} at "
+                      f"{', '.join(f'{d:,}' for d in ref['dofs'])} DOFs): observed order {order}{source}, "
+                      f"extrapolated {ref['extrapolated']:.5g}, error estimate ({how}) "
+                      f"{100 * ref['error_estimate_rel']:.2f} %.", ""]
         lines += ["| point | front | DOFs | wall s | x baseline | Newton its | median/step | error % |",
                   "|---|---|---|---|---|---|---|---|"]
         for p in res["points"]:

@@ -142,7 +142,10 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
     assert loose == pytest.approx(r1, rel=1e-5) and pts["loose"]["wall_vs_baseline"] > 0
     assert pts["loose"]["fidelity"]["refine"] == 1 and pts["reference_r3"]["fidelity"]["refine"] == 3
     assert res["front"] and (tmp_path / "tiny.png").stat().st_size > 1000
-    assert "tiny" in (tmp_path / "summary.md").read_text()
+    summary = (tmp_path / "summary.md").read_text()
+    # P1 this coarse is pre-asymptotic (differences 0.098, 0.070 mm: no order), and the summary says so
+    assert "tiny" in summary and "Reference (refine 1, 2, 3:" in summary
+    assert ("GCI, safety factor 1.25" if ref["observed_order"] else "the change between the last two levels") in summary
 
 
 def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
