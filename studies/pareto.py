@@ -190,8 +190,8 @@ def _bending_ladder() -> tuple[Point, ...]:
 
 
 BENDING_WHY = ("refine = 3 (316,677 DOFs) costs 87 s and 12.7 GB per MUMPS factorization on 2 ranks (measured, "
-               "fem.linear_probe), about 200 factorizations for the path: some 5 h; GAMG does not converge on the "
-               "actuator (results/scaling)")
+               "fem.linear_probe), about 270 factorizations for the path (refine 2 took 271): some 6.5 h; GAMG "
+               "does not converge on the actuator (results/scaling)")
 SHORT = OrderStudy(
     case="cases/bending/8-10-16_dragon_skin_10_free.toml", name="bending_short_segment",
     overlay='[geometry]\nlength_mm = 10.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 39.999\n',
