@@ -137,9 +137,8 @@ def ramp(
         t_new = next_time(t, dt, span, t_end, stops)
         t0 = time.perf_counter()
         set_load(t_new)
-        if predictor == "tangent" and steps and solver.tangent_predict():
-            pass
-        elif t_prev is not None and predictor != "none":
+        predicted = predictor == "tangent" and bool(steps) and solver.tangent_predict()
+        if not predicted and t_prev is not None and predictor != "none":
             # Secant predictor u_n + (dt/dt_prev)(u_n - u_{n-1}).
             w = (t_new - t) / (t - t_prev)
             u_n.copy(u.vector)

@@ -71,9 +71,9 @@ def crossing(p: np.ndarray, y: np.ndarray, level: float) -> float | None:
     if above.size == 0 or above[0] == 0:
         return None
     i = int(above[0])
-    j = min(max(0, i - 2 if i >= 2 else 0), len(p) - 3) if len(p) >= 3 else 0
     if len(p) < 3:
         return float(np.interp(level, y[i - 1:i + 1], p[i - 1:i + 1]))
+    j = min(max(0, i - 2), len(p) - 3)  # the crossing's pair and the sample before it
     c = np.polyfit(p[j:j + 3], y[j:j + 3] - level, 2)
     roots = [r.real for r in np.roots(c) if abs(r.imag) < 1e-12 and p[i - 1] - 1e-9 <= r.real <= p[i] + 1e-9]
     return float(roots[0]) if roots else float(np.interp(level, y[i - 1:i + 1], p[i - 1:i + 1]))
@@ -114,8 +114,8 @@ def cuff_qois(history: list[dict[str, Any]]) -> dict[str, float | None]:
 
 @dataclass(frozen=True)
 class Point:
-    """One fidelity: the [fidelity] table (None: the case's own preset of that name) and the
-    [solver] keys it changes."""
+    """One fidelity: its [fidelity] table, or ``preset``, the case's own fidelity of that name;
+    the [solver] and [geometry] keys it changes."""
 
     label: str
     fidelity: dict[str, Any] | None = None
@@ -163,6 +163,7 @@ P2Q4 = {"degree": 2, "quadrature_degree": 4, "geometry_order": 1}
 BENDING_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.05}
 REFERENCE_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.02}
 LOOSE = {"newton_rtol": 1e-6}
+CUFF_BIG_STEPS = {"dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25}  # of the 37 s cycle
 
 
 def _bending_ladder() -> tuple[Point, ...]:
@@ -211,19 +212,15 @@ FAMILIES: dict[str, Family] = {
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BENDING_WHY),
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
-        grid={"mesh_size_mm": 8.0, **P2Q4, "dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25},
+        grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS},
         overlay='[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n',
         ladder=(
             Point("baseline", {"mesh_size_mm": 4.0, **P2Q2, "dt_initial": 0.022727, "dt_min": 1e-4,
                                "dt_max": 0.022727}),
             Point("fast", preset="fast"),
             Point("accurate", preset="accurate"),
-            Point("h8_q2_big", {"mesh_size_mm": 8.0, **P2Q2, "dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25,
-                                **LOOSE}, NEW_SOLVER),
-            Point("h6_q2_big", {"mesh_size_mm": 6.0, **P2Q2, "dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25,
-                                **LOOSE}, NEW_SOLVER),
-            Point("h4_q2_big", {"mesh_size_mm": 4.0, **P2Q2, "dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25,
-                                **LOOSE}, NEW_SOLVER),
+            *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
+              for h in (8, 6, 4)),
         ),
         reference_solver={"rtol": 1e-9}),
 }
@@ -263,10 +260,17 @@ def observed_order(f: tuple[float, float, float], r: tuple[int, int, int] = LEVE
 def richardson(f: tuple[float, float, float], r: tuple[int, int, int] = LEVELS) -> dict[str, Any]:
     """The observed order, the extrapolated value and the GCI error estimate of the finest."""
     p = observed_order(f, r)
-    if p is None:  # no asymptotic range: the finest value, its last change as the error estimate
-        return {"observed_order": None, "extrapolated": f[2], "error_estimate": abs(f[2] - f[1]),
-                "error_estimate_rel": abs(f[2] - f[1]) / abs(f[2]), "note": "differences not monotone: no order"}
+    if p is None:
+        return unextrapolated(f[1], f[2], "differences not monotone: no order")
     return {"observed_order": p, **extrapolate(f[1], f[2], r[2] / r[1], p, 1.25)}
+
+
+def unextrapolated(f_coarse: float, f_fine: float, note: str) -> dict[str, Any]:
+    """No order to extrapolate with: the finest value, its change from the coarser level as the
+    error estimate."""
+    change = abs(f_fine - f_coarse)
+    return {"observed_order": None, "extrapolated": f_fine, "error_estimate": change,
+            "error_estimate_rel": change / abs(f_fine), "note": note}
 
 
 def extrapolate(f_coarse: float, f_fine: float, ratio: float, p: float, safety: float) -> dict[str, float]:
@@ -294,15 +298,11 @@ def _toml_value(v: Any) -> str:
 def overlay(case: str, extra: str, name: str, fidelity: dict[str, Any] | None, solver: dict[str, Any],
             geometry: dict[str, Any] | None = None) -> str:
     """The TOML of one point: the case, the family's ``extra`` TOML, [geometry], [fidelity.point],
-    [solver]."""
+    [solver] (a table only where it has keys)."""
     text = f'[scene]\nextends = "{Path(case).resolve()}"\nname = "{name}"\n\n{extra}'
-    if geometry:
-        text += "\n[geometry]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in geometry.items())
-    if fidelity is not None:
-        fid = {k: v for k, v in fidelity.items() if k != "thickness_size_mm"}
-        text += "\n[fidelity.point]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in fid.items())
-    if solver:
-        text += "\n[solver]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in solver.items())
+    for header, table in (("geometry", geometry), ("fidelity.point", fidelity), ("solver", solver)):
+        if table:
+            text += f"\n[{header}]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in table.items())
     return text
 
 
@@ -340,7 +340,7 @@ def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | 
         "solve_s": rec.get("solve_s"), "dofs": rec.get("dofs"), "ranks": rec.get("ranks"),
         "newton_iterations": rec.get("newton_iterations"), "steps": rec.get("steps"),
         "median_newton_per_step": statistics.median(its) if its else None,
-        **({k: v for k, v in fam.qois(hist).items()} if hist else {}),
+        **(fam.qois(hist) if hist else {}),
     }
     if side is not None:
         fid = side.get("fidelity", {})
@@ -370,7 +370,7 @@ def front(points: list[dict[str, Any]]) -> list[str]:
                        q["wall_s"] < p["wall_s"] and q["error_rel"] <= p["error_rel"] for q in ok)]
 
 
-def _reference(fam: Family, rows: list[dict[str, Any]], key: str, qois: Callable) -> dict[str, Any]:
+def _reference(fam: Family, rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
     """The family's reference for quantity ``key``: Richardson on its levels, with the order
     observed on them (three levels) or borrowed from the order study (two levels)."""
     refs = [next((r for r in rows if r["label"] == f"reference_r{lv}"), None) for lv in fam.levels]
@@ -387,9 +387,7 @@ def _reference(fam: Family, rows: list[dict[str, Any]], key: str, qois: Callable
     out["order_study"] = {"name": st.name if st else None, "key": st.key if st else None, "values": order, **study}
     out["why_two_levels"] = fam.why_levels
     if p is None:
-        return {**out, "observed_order": None, "extrapolated": values[-1],
-                "error_estimate": abs(values[-1] - values[0]), "error_estimate_rel": abs(values[-1] / values[0] - 1),
-                "note": "no order: the finest level, its change from the coarser as the error estimate"}
+        return {**out, **unextrapolated(values[0], values[1], "two levels and no order study: no order")}
     # the order is observed on the order study, not on these two levels: Roache's two-grid factor 3
     return {**out, "observed_order": p, "order_from": st.name,
             **extrapolate(values[0], values[1], fam.levels[1] / fam.levels[0], p, 3.0)}
@@ -397,8 +395,8 @@ def _reference(fam: Family, rows: list[dict[str, Any]], key: str, qois: Callable
 
 def analyse(family: str, fam: Family, rows: list[dict[str, Any]]) -> dict[str, Any]:
     result: dict[str, Any] = {"family": family, "case": fam.case, "key": fam.key, "levels": list(fam.levels)}
-    result["reference"] = _reference(fam, rows, fam.key, fam.qois)
-    result["other_quantities"] = {q: _reference(fam, rows, q, fam.qois) for q in fam.qois([]) if q != fam.key}
+    result["reference"] = _reference(fam, rows, fam.key)
+    result["other_quantities"] = {q: _reference(fam, rows, q) for q in fam.qois([]) if q != fam.key}
     f_inf = result["reference"].get("extrapolated")
     ladder = [r for r in rows if not r["label"].startswith("order_")]
     for r in ladder:
@@ -408,8 +406,8 @@ def analyse(family: str, fam: Family, rows: list[dict[str, Any]]) -> dict[str, A
     result["order_study_points"] = [r for r in rows if r["label"].startswith("order_")]
     result["front"] = front([r for r in ladder if not r["label"].startswith("reference")])
     base = next((r for r in ladder if r["label"] == "baseline"), None)
-    for r in ladder:
-        if base and base.get("wall_s"):
+    if base and base.get("wall_s"):
+        for r in ladder:
             r["wall_vs_baseline"] = round(r["wall_s"] / base["wall_s"], 3)
     return result
 
@@ -482,7 +480,6 @@ def main(argv: list[str] | None = None) -> int:
                     "(e.g. 1 2: cheaper, and without a third level no order is observed)")
     ap.add_argument("--points", nargs="+", help="ladder points to run (default: all)")
     args = ap.parse_args(argv)
-    results = []
     failed = []
     for family in args.only or FAMILIES:
         fam = FAMILIES[family]
@@ -501,8 +498,9 @@ def main(argv: list[str] | None = None) -> int:
         res = analyse(family, fam, rows)
         (args.out / f"{family}.json").write_text(json.dumps(res, indent=1))
         figure(res, args.out / f"{family}.png")
-        results.append(res)
         print(f"wrote {args.out / (family + '.json')}, {family}.png", flush=True)
+    # every family analysed into this folder, not only this invocation's (--only)
+    results = [json.loads((args.out / f"{f}.json").read_text()) for f in FAMILIES if (args.out / f"{f}.json").exists()]
     (args.out / "summary.md").write_text(summary_md(results))
     for f in failed:
         print(f"error: {f}", file=sys.stderr)
