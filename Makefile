@@ -72,8 +72,9 @@ cuff: setup
 	$(PYTHON) -m studies.cuff_layers --workers $(NP)
 	$(PYTHON) -m studies.leg --np $(NP)
 
-# The cuff wrapped on a leg: the skin's pressure under a chamber (results/cuff/leg_summary.json,
-# leg_skin_pressure.png; docs/cuff.md).  Part of make cuff.
+# The cuff wrapped on a leg: the skin's pressure under one chamber, and under Model B's six
+# inflated in sequence and Model A's together (results/cuff/leg_summary.json, leg_*.png;
+# docs/cuff.md; about 35 min on 2 cores).  Part of make cuff.
 leg: setup
 	$(PYTHON) -m studies.leg --np $(NP)
 

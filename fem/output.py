@@ -295,6 +295,13 @@ class ResultFolder:
             write_paraview_script(self.path)
         return render_png(self.path, title, mirror) if png else ""
 
+    def write_state(self, name: str) -> str:
+        """``name`` (a .vtu, as final_state.vtu) of the displacement ``mech.u`` holds now."""
+        from .view import write_final_state
+
+        write_final_state(self.path, self.mech.u, self.region_out, self.comm, name=name)
+        return name
+
     # ---------------------------------------------------------------- finish
     def close(self) -> None:
         if self.xdmf is not None:

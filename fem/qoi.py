@@ -98,11 +98,19 @@ def _span(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
 
 
 def _pressure(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
-    """The applied pressure of the first load, in the unit of its scene field."""
+    """The applied pressure of the first load, or of the load on ``surface`` if given (one
+    chamber of several), in the unit of its scene field."""
 
     if not mech.pressures:
         raise SceneError(f"{where}: the scene has no [[pressure]] load")
     const, pspec = mech.pressures[0]
+    if spec.surface:
+        on = [(c, p) for c, p in mech.pressures if spec.surface in p.surfaces]
+        if not on:
+            loaded = sorted({f for _, p in mech.pressures for f in p.surfaces})
+            raise SceneError(f"{where}.surface: no [[pressure]] load acts on '{spec.surface}' "
+                             f"(loaded: {', '.join(loaded)})")
+        const, pspec = on[0]
     return lambda: float(const.value) / PRESSURE_UNITS_TO_MPA[pspec.unit]
 
 

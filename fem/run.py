@@ -144,6 +144,10 @@ def run_scene(
         t_setup = time.perf_counter()
 
         p_history: list[list[float]] = []  # every load's pressure (MPa) at each converged step
+        # The state of the largest total applied pressure (the last step of a ramp, the top of a
+        # cycle): interface_<surface>.csv is rewritten whenever a step exceeds it, and the
+        # displacement kept for peak_state.vtu
+        peak: dict[str, Any] = {"total_MPa": -math.inf, "t": None, "u": None}
 
         def on_converged(t: float) -> dict[str, float]:
             mech.sync()  # the mixed state's displacement into u, which the QoIs and fields read
@@ -152,6 +156,11 @@ def run_scene(
             if fields:
                 folder.write_fields(scene.time_value(t))
             values = {k: f() for k, f in qois.items()}
+            if sum(p_history[-1]) > peak["total_MPa"] + 1e-12:
+                peak.update(total_MPa=sum(p_history[-1]), t=scene.time_value(t), step=len(p_history),
+                            u=mech.u.x.array.copy() if fields or render else None)
+                if mech.interfaces:
+                    folder.write_interface_fields(mech)
             for column, monitor in monitors.items():
                 found = len(monitor.critical)
                 values[column] = monitor.update(t, len(p_history))
@@ -239,6 +248,12 @@ def run_scene(
                 "assemble_s": sum(s.assemble_s for s in result.steps),
                 "linear_solve_s": sum(s.solve_s for s in result.steps)}
         folder.write_history(rows, units)
+        peak_file = None
+        if peak["u"] is not None and rows and peak["step"] < len(rows):
+            last = mech.u.x.array.copy()
+            mech.u.x.array[:] = peak["u"]
+            peak_file = folder.write_state("peak_state.vtu")
+            mech.u.x.array[:] = last
         stability = None
         for column, monitor in monitors.items():
             tag = "" if column == EIGENVALUE_COLUMN else "antisym_"
@@ -251,8 +266,6 @@ def run_scene(
                                               "column": column, **monitor.record(scene.describe)}
         if mech.contact is not None and rows:
             folder.write_contact_field(mech)
-        if mech.interfaces and rows:
-            folder.write_interface_fields(mech)
         for name, q in qois.items():
             if isinstance(q, LineDeflection) and rows:
                 folder.write_line_curves(name, [r["t"] for r in rows], q.curves[: len(rows)])
@@ -260,6 +273,8 @@ def run_scene(
             "scene": scene.name, "scene_file": scene.path, "scene_toml": scene.source, "command": command_line(),
             "scene_data": scene.data, "project": project_version(),
             "status": status, "message": result.message, "t_reached": result.t_reached,
+            **({"interface_fields_at_t": peak["t"]} if mech.interfaces else {}),
+            **({"peak_state": {"file": peak_file, "t": peak["t"], "step": peak["step"]}} if peak_file else {}),
             "fidelity": {"name": fid_name, **dataclasses.asdict(fid)},
             "geometry": {"builder": scene.geometry_builder, **scene.geometry},
             "materials": {n: {**_material_record(m), **strain_range.record(n)} for n, m in materials.items()},

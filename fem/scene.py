@@ -152,6 +152,9 @@ def _check_names(scene: Scene, names: TagNames) -> None:
             fail(where, "the scene has no [contact]")
         if q.kind == "pressure" and not scene.pressures:
             fail(where, "the scene has no [[pressure]] load")
+        if q.kind == "pressure" and q.surface and not any(q.surface in p.surfaces for p in scene.pressures):
+            loaded = sorted({f for p in scene.pressures for f in p.surfaces})
+            fail(f"{where}.surface", f"no [[pressure]] load acts on '{q.surface}' (loaded: {', '.join(loaded)})")
         if q.kind == "interface":
             check_interface(q, where)
     for region, spec in scene.materials.items():

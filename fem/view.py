@@ -7,6 +7,8 @@
 ``deformed.png``     an off-screen render (``fem.render``, in a child process): the whole body
                      (the model mirrored on the symmetry planes it is cut on), curved P2 faces,
                      the undeformed outline, a colour bar of |u| in mm.
+``peak_state.vtu``   the same at the step of the largest total applied pressure, where that is
+                     not the last step (the top of a cycle; fem.run).
 ``view.py``          a ParaView script of the same view (``fem/paraview_view.py``): ``xvfb-run -a
                      pvpython view.py`` writes ``view.png`` beside it, ``paraview
                      --script=view.py`` opens it; ``--series`` reads ``fields.xdmf`` instead.
@@ -25,9 +27,9 @@ from mpi4py import MPI
 VTU = "final_state.vtu"
 
 
-def write_final_state(path: Path, u, region, comm: MPI.Comm) -> Path | None:
-    """final_state.vtu of the displacement ``u`` in its own space (gathered on rank 0): a P2
-    field gives VTK quadratic tetrahedra even on a straight-sided mesh."""
+def write_final_state(path: Path, u, region, comm: MPI.Comm, name: str = VTU) -> Path | None:
+    """final_state.vtu (or ``name``) of the displacement ``u`` in its own space (gathered on rank
+    0): a P2 field gives VTK quadratic tetrahedra even on a straight-sided mesh."""
     from dolfinx import plot
 
     topo, _, x = plot.create_vtk_mesh(u.function_space)
@@ -57,7 +59,7 @@ def write_final_state(path: Path, u, region, comm: MPI.Comm) -> Path | None:
     m = meshio.Mesh(pts[first], [(kind, inverse.reshape(-1)[np.concatenate(cells)])],
                     point_data={"displacement_mm": u_all, "u_magnitude_mm": np.linalg.norm(u_all, axis=1)},
                     cell_data={"region": [np.concatenate(regions).astype(np.int32)]})
-    vtu = path / VTU
+    vtu = path / name
     m.write(vtu)
     return vtu
 

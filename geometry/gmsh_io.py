@@ -269,6 +269,9 @@ def write_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int,
     if fmt == "inp":
         write_inp(m, tags, path)
     else:
+        # The tags travel as cell data (gmsh:physical); meshio's conversion of the named cell
+        # sets to cell data indexes past a block when a group spans some of the blocks only.
+        m.cell_sets = {}
         meshio.write(str(path), m, file_format="vtu")
     return tags
 

@@ -48,18 +48,17 @@ def result_dir(out: Path) -> Path:
 def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
     """The record of an earlier run of this very scene into ``out``, or into ``<out>.incomplete``
     where a run that ended short is kept (a study that was cut off resumes from its finished
-    runs), or None.  The very scene: its text and its resolved data (``extends`` followed), so a
-    change in a scene it extends runs it again."""
+    runs), or None.  The very scene: its resolved data (``extends`` followed), so a change in a
+    scene it extends runs it again, and an edit of its comments does not."""
     from scenes import SceneError, load_scene_data
 
     out = result_dir(out)
     try:
         side = json.loads((out / "sidecar.json").read_text())
-        text = Path(scene).read_text()
         data = json.loads(json.dumps(load_scene_data(Path(scene))[0]))
     except (OSError, ValueError, SceneError):
         return None
-    if not side.get("scene_toml", "").endswith(text) or side.get("scene_data") != data:
+    if side.get("scene_data") != data:
         return None
     return {"scene": str(scene), "exit_code": 0 if side["status"] != "incomplete" else 3,
             "wall_s": side["wall_s"]["total_s"], "status": side["status"], "message": side["message"],

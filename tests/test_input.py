@@ -167,6 +167,9 @@ QUANTITIES = {
     "interface_unknown_axes": (child(LEG, '[[qoi]]\nname = "f_N"\nkind = "interface"\nsurface = "skin_contact"\n'
                                           'regions = ["skin"]\naxes = "shear"\n', head='append = ["qoi"]'),
                                [], "scene.qoi[11].axes: 'shear' must be one of"),
+    "pressure_of_unloaded_surface": (child(LEG, '[[qoi]]\nname = "p_mmHg"\nkind = "pressure"\n'
+                                                'surface = "skin_contact"\n', head='append = ["qoi"]'),
+                                     [], "scene.qoi[11].surface: no [[pressure]] load acts on 'skin_contact'"),
 }
 SOLVER = {
     "max_it_zero": (tube(lambda t: t + "\n[solver]\nmax_it = 0\n"), [], "scene.solver.max_it"),

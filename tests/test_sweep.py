@@ -263,8 +263,9 @@ def test_make_design_pipeline_on_two_designs(tmp_path):
 
 
 def test_a_finished_run_resumes_only_for_the_same_resolved_scene(tmp_path):
-    """A run is found again by its scene's text and its resolved data: editing the scene it
-    extends (the text of the child unchanged) must run it again, not hand back the old result."""
+    """A run is found again by its scene's resolved data: a comment added to the scene finds it,
+    editing the scene it extends (the text of the child unchanged) must run it again, not hand
+    back the old result."""
     from scenes import load_scene_data
     from studies.runner import load_record
 
@@ -279,6 +280,8 @@ def test_a_finished_run_resumes_only_for_the_same_resolved_scene(tmp_path):
             "mesh": {"dofs": 10}, "newton_iterations_total": 3, "steps": 1, "ranks": 1}
     (out / "sidecar.json").write_text(json.dumps(side))
     (out / "history.json").write_text(json.dumps({"steps": []}))
+    assert load_record(child, out)["resumed"]
+    child.write_text("# a comment on the child\n" + child.read_text())
     assert load_record(child, out)["resumed"]
     parent.write_text(parent.read_text().replace("outer_radius_mm = 20.0", "outer_radius_mm = 21.0"))
     assert load_record(child, out) is None

@@ -100,3 +100,33 @@ def test_two_ranks_write_one_connected_final_state(tube_result, tmp_path):
     np.testing.assert_allclose(two.points[order2], one.points[order1], atol=1e-12)
     np.testing.assert_allclose(two.point_data["displacement_mm"][order2], one.point_data["displacement_mm"][order1],
                                rtol=1e-6, atol=1e-9)
+
+
+def test_a_cycle_keeps_its_top_in_peak_state(tmp_path):
+    """A path that goes up and back down ends unloaded: the state worth looking at is its top.
+    peak_state.vtu holds the step of the largest total pressure, the one the history gives the
+    largest inner radius at; the sidecar says when."""
+    import meshio
+
+    from fem.run import run_scene
+
+    from helpers import variant
+
+    def cycle(d):
+        top = d["pressure"][0]["path"][-1][1]
+        d["pressure"][0]["path"] = [[0.0, 0.0], [0.5, top], [1.0, 0.0]]
+
+    scene = variant("tube_neohooke", cycle)
+    summary = run_scene(scene, out=tmp_path / "cycle", quiet=True, fields=True, render=False)
+    assert summary.ok
+    side = json.loads((tmp_path / "cycle" / "sidecar.json").read_text())
+    steps = json.loads((tmp_path / "cycle" / "history.json").read_text())["steps"]
+    top = max(steps, key=lambda s: s["inner_radius_mm"])
+    assert side["peak_state"]["t"] == pytest.approx(0.5) == pytest.approx(top["t"])
+    m = meshio.read(tmp_path / "cycle" / "peak_state.vtu")
+    r = np.hypot(m.points[:, 0], m.points[:, 1])
+    inner = np.isclose(r, 10.0, atol=1e-6)
+    u = m.point_data["displacement_mm"]
+    r_def = np.hypot(m.points[inner, 0] + u[inner, 0], m.points[inner, 1] + u[inner, 1])
+    assert r_def.mean() == pytest.approx(top["inner_radius_mm"], rel=2e-3)
+    assert not (tmp_path / "cycle" / "final_state.vtu").exists()  # no render asked
