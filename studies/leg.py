@@ -278,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "leg_summary.json").write_text(json.dumps(summary, indent=1))
     figures(runs, summary, args.out)
     print(f"[leg] summary -> {args.out / 'leg_summary.json'}")
-    failed = [n for n, r in runs.items() if r.get("status") not in ("completed", "stopped")]
+    # a run that ended short (exit 3: Model B at its stall) is a reported result, not a failed study
+    failed = [n for n, r in runs.items() if r.get("status") not in ("completed", "stopped", "incomplete")]
     return 1 if failed else 0
 
 
