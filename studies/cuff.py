@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.runner import run_case
+from studies.runner import folder_record, run_case
 
 CASES = Path("cases/cuff")
 SILICONES = {"sylgard184": "Sylgard 184", "a15": "A15", "a10": "A10"}
@@ -287,11 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         folder = args.out / name
         if args.summary_only or (args.only is not None and name not in args.only):
             if (folder / "sidecar.json").exists():
-                side = json.loads((folder / "sidecar.json").read_text())
-                runs[name] = {"status": side["status"], "message": side["message"], "dofs": side["mesh"]["dofs"],
-                              "ranks": side["ranks"], "newton_iterations": side["newton_iterations_total"],
-                              "steps": side["steps"], "wall_s": side["wall_s"]["total_s"],
-                              "history": json.loads((folder / "history.json").read_text())["steps"]}
+                runs[name] = folder_record(scene, folder)
             continue
         print(f"[cuff] {name}: {scene} ({fid}, {args.np} ranks)", flush=True)
         runs[name] = run_case(scene, folder, fid, args.np)

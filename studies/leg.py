@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.runner import load_record, run_case
+from studies.runner import folder_record, load_record, run_case
 
 CASES = Path("cases/cuff")
 MMHG_KPA = 0.133322387415
@@ -216,15 +216,6 @@ def agreement(runs: dict[str, dict[str, Any]], name_a: str, name_b: str) -> dict
     return out
 
 
-def read_back(folder: Path, scene: Path) -> dict[str, Any]:
-    """The record of the run in ``folder`` from its sidecar and history (``--summary-only``)."""
-    side = json.loads((folder / "sidecar.json").read_text())
-    return {"scene": str(scene), "status": side["status"], "message": side["message"], "dofs": side["mesh"]["dofs"],
-            "ranks": side["ranks"], "newton_iterations": side["newton_iterations_total"], "steps": side["steps"],
-            "wall_s": side["wall_s"]["total_s"], "resumed": True,
-            "history": json.loads((folder / "history.json").read_text())["steps"]}
-
-
 def main(argv: list[str] | None = None) -> int:
     from studies.leg_figures import figures
 
@@ -241,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, (scene, fid) in wanted.items():
         if args.summary_only:
             if (args.out / name / "sidecar.json").exists():
-                runs[name] = read_back(args.out / name, scene)
+                runs[name] = folder_record(scene, args.out / name)
             continue
         if args.only is not None and name not in args.only:
             continue

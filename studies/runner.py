@@ -60,6 +60,13 @@ def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
         return None
     if side.get("scene_data") != data:
         return None
+    return folder_record(scene, out, side)
+
+
+def folder_record(scene: Path, out: Path, side: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The record (as ``run_case`` gives it) of the finished run in ``out``, from its sidecar
+    and history, whatever scene made it (``side``: the sidecar, if read already)."""
+    side = side or json.loads((out / "sidecar.json").read_text())
     return {"scene": str(scene), "exit_code": 0 if side["status"] != "incomplete" else 3,
             "wall_s": side["wall_s"]["total_s"], "status": side["status"], "message": side["message"],
             "dofs": side["mesh"]["dofs"], "newton_iterations": side["newton_iterations_total"],
