@@ -15,7 +15,13 @@ from mpi4py import MPI
 from geometry import GeometryError, create_mesh
 from materials.errors import MaterialError
 from materials.resolve import resolve_material
-from scenes import ANTISYMMETRIC_EIGENVALUE_COLUMN, EIGENVALUE_COLUMN, PRESSURE_UNITS_TO_MPA, Scene
+from scenes import (
+    ANTISYMMETRIC_EIGENVALUE_COLUMN,
+    EIGENVALUE_COLUMN,
+    NEGATIVE_COUNT_COLUMNS,
+    PRESSURE_UNITS_TO_MPA,
+    Scene,
+)
 
 from .bordered import ArcLengthNewton, VolumeControlledNewton
 from .errors import SceneError
@@ -164,9 +170,14 @@ def run_scene(
             for column, monitor in monitors.items():
                 found = len(monitor.critical)
                 values[column] = monitor.update(t, len(p_history))
-                if len(monitor.critical) > found:
-                    c = monitor.critical[-1]
-                    which = "" if column == EIGENVALUE_COLUMN else " (antisymmetric modes)"
+                values[NEGATIVE_COUNT_COLUMNS[column]] = float(monitor.counts[-1][1])
+                which = "" if column == EIGENVALUE_COLUMN else " (antisymmetric modes)"
+                for c in monitor.critical[found:]:
+                    if c.kind == "unresolved":
+                        _say(comm, quiet, f"  critical point passed since the last step: the tangent{which} now has "
+                                          f"{monitor.counts[-1][1]} negative eigenvalue(s), none among the "
+                                          f"{monitor.n} nearest zero (near {scene.describe(c.t)})")
+                        continue
                     align = "" if c.load_alignment is None else f" (mode . load = {c.load_alignment:.2g})"
                     _say(comm, quiet, f"  {c.kind} point: the tangent's lowest eigenvalue{which} crosses zero at "
                                       f"{scene.describe(c.t)}{align}")
@@ -211,7 +222,8 @@ def run_scene(
                  "linear_solve_s": "s", **{f"p{i}_{p.unit}": p.unit for i, p in enumerate(scene.pressures)},
                  **{f"added_volume{i}_mL": "mL" for i, p in enumerate(scene.pressures) if p.control == "volume"},
                  **{q.name: q.unit or _unit_from_name(q.name) for q in scene.qois},
-                 **{column: "MPa/mm^2" for column in monitors}}
+                 **{column: "MPa/mm^2" for column in monitors},
+                 **{NEGATIVE_COUNT_COLUMNS[column]: "-" for column in monitors}}
         error_rel = None
         if ref is not None and rows:
             mat = materials[next(iter(materials))]
@@ -258,6 +270,8 @@ def run_scene(
         for column, monitor in monitors.items():
             tag = "" if column == EIGENVALUE_COLUMN else "antisym_"
             for k, c in enumerate(monitor.critical):
+                if k not in monitor.modes:  # found by the inertia count: no mode computed
+                    continue
                 c.mode_file = folder.write_mode(f"critical_mode_{tag}{k + 1}", monitor.mode_function(k, mech.V))
             if column == EIGENVALUE_COLUMN:
                 stability = monitor.record(scene.describe)

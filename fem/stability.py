@@ -14,6 +14,17 @@ refined.  Dirichlet rows carry K_ii = 1 and M_ii = 0: their eigenvalues are infi
 found.  SLEPc solves it by shift-and-invert about sigma = 0 with MUMPS LU (one extra
 factorization per step), the eigenvalues nearest zero first; K is not symmetric under
 follower pressure, so the problem is taken as non-Hermitian and omega's real part is used.
+
+The eigenvalues nearest zero miss a crossing on a model with a soft part: on the cuff wrapped on
+the leg the tissue's modes sit at 2e-5 MPa/mm^2 while a mode of the 1 mm silicone layer falls
+from O(0.1) through zero between two steps, and is never the one nearest zero.  The monitor
+therefore also counts the tangent's negative eigenvalues at every step, by Sylvester's law of
+inertia: the number of negative pivots of an LDL^T factorization (MUMPS Cholesky, ICNTL(13) = 1
+so that the count is global in parallel) of the symmetric part K_s = (K + K^T) / 2.  K_s and the
+pencil (K_s, M) have the same count of negative eigenvalues on the free displacements (M is
+positive definite there; the Dirichlet rows add positive pivots), and K_s positive definite is
+the stability criterion for the conservative part of the load.  A rise of the count between two
+steps is a critical point passed, found whether or not its eigenvalue is among the n computed.
 """
 
 from __future__ import annotations
@@ -47,7 +58,7 @@ BIFURCATION_ALIGNMENT = 1e-3
 class CriticalPoint:
     t: float  # load parameter where the lowest eigenvalue crosses zero (linear in t between the steps)
     step: int  # the first converged step past it
-    kind: str  # "limit" | "bifurcation"
+    kind: str  # "limit" | "bifurcation" | "unresolved" (found by the inertia count, mode not computed)
     # |phi . f| / (|phi| |f|) of the mode at the step nearer the crossing; None for a mode
     # antisymmetric about a mirror plane (a bifurcation by symmetry: on the whole body a symmetric
     # load is orthogonal to it, on the half model the product does not show that)
@@ -81,6 +92,8 @@ class StabilityMonitor:
     critical: list[CriticalPoint] = field(default_factory=list)
     eigen_s: float = 0.0
     modes: dict[int, PETSc.Vec] = field(default_factory=dict)  # critical point index -> mode
+    # the number of negative eigenvalues of K_s at each converged step (t, count)
+    counts: list[tuple[float, int]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         V = self.u.function_space
@@ -113,6 +126,42 @@ class StabilityMonitor:
         pc.setFactorSolverType("mumps")
         self.eps = eps
         self._prev_value: float | None = None
+        # K_s = (K + K^T) / 2 and its LDL^T factorization, for the inertia count (the matrices
+        # are made at the first count: a transpose needs an assembled K)
+        self._Kt: PETSc.Mat | None = None
+        self._Ks: PETSc.Mat | None = None
+        # MUMPS reads its ICNTLs at each symbolic factorization, from the options database:
+        # ICNTL(13) = 1 (no ScaLAPACK root) makes MatGetInertia global in parallel, ICNTL(24) = 1
+        # detects null pivots instead of leaving tiny ones
+        opts = PETSc.Options()
+        opts["spa_inertia_mat_mumps_icntl_13"] = 1
+        opts["spa_inertia_mat_mumps_icntl_24"] = 1
+        pc = PETSc.PC().create(comm)
+        pc.setOptionsPrefix("spa_inertia_")
+        pc.setType("cholesky")
+        pc.setFactorSolverType("mumps")
+        self._inertia_pc = pc
+
+    def negative_count(self) -> int:
+        """The number of negative eigenvalues of K_s = (K + K^T) / 2 at the K last assembled."""
+        if self._Kt is None:
+            self._Kt = PETSc.Mat()
+            self.K.transpose(self._Kt)  # into a new matrix (petsc4py's transpose() is in place)
+        else:
+            self.K.transpose(self._Kt)  # reuse
+        # K_s made again each step: in parallel K^T's off-process columns are laid out unlike K's,
+        # so the sum takes the general (pattern-merging) path
+        if self._Ks is not None:
+            self._Ks.destroy()
+        self._Ks = self.K.copy()
+        self._Ks.axpy(1.0, self._Kt, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+        self._Ks.scale(0.5)
+        self._Ks.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        pc = self._inertia_pc
+        pc.setOperators(self._Ks)
+        pc.setUp()
+        negative, _zero, _positive = pc.getFactorMatrix().getInertia()
+        return int(negative)
 
     def _eigenvalues(self) -> list[tuple[float, PETSc.Vec]]:
         self.K.zeroEntries()
@@ -157,6 +206,9 @@ class StabilityMonitor:
         t0 = time.perf_counter()
         pairs = self._eigenvalues()
         value, vec = pairs[0]
+        count = self.negative_count()
+        prev_count = self.counts[-1][1] if self.counts else 0
+        self.counts.append((t, count))
         prev = self._prev_value
         if prev is not None and prev > 0.0 >= value:
             t_prev = self.history[-1][0]
@@ -166,6 +218,13 @@ class StabilityMonitor:
             kind = "bifurcation" if align is None or align < BIFURCATION_ALIGNMENT else "limit"
             self.modes[len(self.critical)] = near_vec.copy()
             self.critical.append(CriticalPoint(t_c, step, kind, align, (prev, value), self._mean_direction(near_vec)))
+        elif count > prev_count:
+            # a crossing the n eigenvalues nearest zero did not show: located to the interval from
+            # the last step (the path's start t = 0, a stable reference state, before the first)
+            t_prev = self.history[-1][0] if self.history else 0.0
+            for _ in range(count - prev_count):
+                self.critical.append(CriticalPoint(0.5 * (t_prev + t), step, "unresolved", None,
+                                                   (prev if prev is not None else math.nan, value)))
         vec.copy(self._prev)
         self._prev_value = value
         self.history.append((t, value))
@@ -175,7 +234,13 @@ class StabilityMonitor:
     def near_singular(self, describe: Callable[[float], str]) -> str:
         """Why a ramp that ended short may have ended at a critical point: the lowest eigenvalue
         fell below a tenth of its largest value on the path and extrapolates to zero just ahead
-        (linearly from the last two steps), or '' if not."""
+        (linearly from the last two steps); or the tangent has negative eigenvalues (the path
+        walked on along an unstable branch); or '' if neither."""
+        if self.counts and self.counts[-1][1] > 0:
+            first = next(t for t, c in self.counts if c > 0)
+            return (f"the tangent has {self.counts[-1][1]} negative eigenvalue(s) (the inertia of its symmetric "
+                    f"part), from {describe(first)} on: the ramp ended on an unstable branch, past a critical point "
+                    "of the structure (a bifurcation that load stepping walks past, or a limit point)")
         if len(self.history) < 2:
             return ""
         (t1, w1), (t2, w2) = self.history[-2:]
@@ -191,6 +256,8 @@ class StabilityMonitor:
         return {"eigenvalues": self.n, "eigen_s": self.eigen_s, "unit": "MPa/mm^2",
                 "problem": "K phi = omega M phi, M the L2 Gram matrix; shift-invert about 0 (MUMPS)",
                 "bifurcation_alignment_below": BIFURCATION_ALIGNMENT,
+                "negative_count": "the negative eigenvalues of (K + K^T) / 2 (inertia of MUMPS LDL^T)",
+                "negative_counts": [[t, c] for t, c in self.counts],
                 "critical_points": [{"t": c.t, "at": describe(c.t), "step": c.step, "kind": c.kind,
                                      "load_alignment": c.load_alignment,
                                      "eigenvalues_either_side_MPa_mm2": list(c.eigenvalues_MPa_mm2),

@@ -247,9 +247,19 @@ class Fiber:
 
     E_MPa: float
     tension_only: bool = True
+    # A toe of width d = toe_I4 in x = I4 - 1 (tension-only only): the stress dW/dI4 = E/4 r(x)
+    # with r = x^2 / (2 d) on [0, d] and x - d/2 beyond, so W is C^2 (its second derivative
+    # rises linearly from 0 to E/4 over the toe) instead of jumping from 0 to E/4 at x = 0:
+    #     W = E x^3 / (24 d)                    0 <= x <= d
+    #     W = E/8 x^2 - E/8 d x + E/24 d^2      x >= d
+    # (a fabric's crimp straightening, and what keeps Newton from cycling between active sets
+    # where threads sit at zero strain at equilibrium).  A taut thread's stress is E d / 8 below
+    # the sharp law's; d = 0 is the sharp law.
+    toe_I4: float = 0.0
 
     def __post_init__(self) -> None:
         _check_range("fiber", "E_MPa", self.E_MPa, 0.0, 1e6, "MPa", key="fibers")
+        _check_range("fiber", "toe_I4", self.toe_I4, 0.0, 0.05, "-", key="fibers")
 
     def psi(self, I4, slack=None):
         # Active from I4 = 1 on (not just above it): at the reference state the tangent then
@@ -258,12 +268,26 @@ class Fiber:
         w = self.E_MPa / 8.0 * (I4 - 1) ** 2
         if not self.tension_only:
             return w
-        return ufl.conditional(ufl.ge(I4, 1.0 - 1e-12), w, 0.0 if slack is None else slack * w)
+        compressed = 0.0 if slack is None else slack * w
+        d = self.toe_I4
+        if d == 0.0:
+            return ufl.conditional(ufl.ge(I4, 1.0 - 1e-12), w, compressed)
+        # with a toe the reference state (x = 0 exactly) takes the compressed branch: the first
+        # step's slack continuation then starts from the fibers' full stiffness, as without one
+        x = I4 - 1.0
+        toe = self.E_MPa * x ** 3 / (24.0 * d)
+        taut = self.E_MPa / 8.0 * x ** 2 - self.E_MPa / 8.0 * d * x + self.E_MPa / 24.0 * d ** 2
+        return ufl.conditional(ufl.ge(x, d), taut, ufl.conditional(ufl.gt(x, 0.0), toe, compressed))
 
     def dpsi_np(self, I4: np.ndarray) -> np.ndarray:
-        I4 = np.asarray(I4, dtype=float)
-        d = self.E_MPa / 4.0 * (I4 - 1.0)
-        return np.where(I4 > 1.0, d, 0.0) if self.tension_only else d
+        x = np.asarray(I4, dtype=float) - 1.0
+        d = self.E_MPa / 4.0 * x
+        if not self.tension_only:
+            return d
+        if self.toe_I4 == 0.0:
+            return np.where(x > 0.0, d, 0.0)
+        r = np.where(x >= self.toe_I4, x - self.toe_I4 / 2.0, x ** 2 / (2.0 * self.toe_I4))
+        return np.where(x > 0.0, self.E_MPa / 4.0 * r, 0.0)
 
 
 IsoLaw = NeoHookean | Yeoh | PowerLaw

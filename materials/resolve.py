@@ -42,7 +42,7 @@ def resolve_material(region: str, spec: MaterialSpec) -> ResolvedMaterial:
         iso = scale_law(iso, spec.stress_scale)
         kappa = spec.kappa_MPa if spec.kappa_MPa > 0 else spec.kappa_over_mu * iso.mu0
         vol = Volumetric(kappa_MPa=kappa)
-        fibers = tuple((Fiber(E_MPa=f.E_MPa, tension_only=f.tension_only), f) for f in spec.fibers)
+        fibers = tuple((Fiber(E_MPa=f.E_MPa, tension_only=f.tension_only, toe_I4=f.toe_I4), f) for f in spec.fibers)
     except MaterialError as exc:
         raise SceneError(f"{where}.{exc.key}: {exc}" if exc.key else f"{where}: {exc}") from None
     report = drucker_check(iso)

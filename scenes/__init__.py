@@ -13,6 +13,7 @@ from .schema import (
     ANTISYMMETRIC_EIGENVALUE_COLUMN,
     COMPONENTS,
     EIGENVALUE_COLUMN,
+    NEGATIVE_COUNT_COLUMNS,
     PRESSURE_UNITS_TO_MPA,
     BCSpec,
     ContactSpec,
@@ -28,7 +29,8 @@ from .schema import (
     StopSpec,
 )
 
-__all__ = ["ANTISYMMETRIC_EIGENVALUE_COLUMN", "COMPONENTS", "EIGENVALUE_COLUMN", "PRESSURE_UNITS_TO_MPA",
+__all__ = ["ANTISYMMETRIC_EIGENVALUE_COLUMN", "COMPONENTS", "EIGENVALUE_COLUMN", "NEGATIVE_COUNT_COLUMNS",
+           "PRESSURE_UNITS_TO_MPA",
            "BCSpec", "ContactSpec", "FiberSpec", "Fidelity", "ImperfectionSpec", "MaterialSpec",
            "PressureSpec", "QoISpec", "ReferenceSpec", "Scene", "SceneError", "SolverSpec", "StopSpec",
            "load_scene", "load_scene_data", "scene_from_dict"]

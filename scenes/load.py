@@ -19,6 +19,7 @@ from .schema import (
     ANTISYMMETRIC_EIGENVALUE_COLUMN,
     COMPONENTS,
     EIGENVALUE_COLUMN,
+    NEGATIVE_COUNT_COLUMNS,
     PRESSURE_UNITS_TO_MPA,
     BCSpec,
     ContactSpec,
@@ -247,8 +248,9 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
     if "imperfection" in data:
         imperfection = build_table("scene.imperfection", ImperfectionSpec, data["imperfection"])
         imperfection.check("scene.imperfection")
-    qnames = ({q.name for q in qois} | ({EIGENVALUE_COLUMN} if solver.stability_eigenvalues else set())
-              | ({ANTISYMMETRIC_EIGENVALUE_COLUMN} if solver.stability_antisymmetric_bc else set()))
+    columns = ([EIGENVALUE_COLUMN] if solver.stability_eigenvalues else []) + \
+        ([ANTISYMMETRIC_EIGENVALUE_COLUMN] if solver.stability_antisymmetric_bc else [])
+    qnames = {q.name for q in qois} | set(columns) | {NEGATIVE_COUNT_COLUMNS[c] for c in columns}
     checks = [("scene.reference.qoi", reference)] + [(f"scene.stop[{i}].qoi", s) for i, s in enumerate(stop)]
     for where, q in checks:
         if q is not None and q.qoi not in qnames:

@@ -29,6 +29,10 @@ COMPONENTS = {"x": 0, "y": 1, "z": 2}
 EIGENVALUE_COLUMN = "tangent_eigenvalue_min_MPa_mm2"
 # ... and that of the modes antisymmetric about a mirror plane ([solver] stability_antisymmetric_bc).
 ANTISYMMETRIC_EIGENVALUE_COLUMN = "tangent_eigenvalue_min_antisym_MPa_mm2"
+# The number of the tangent's negative eigenvalues at each step (Sylvester's inertia, fem.stability),
+# with the eigenvalue column's name for its column: "<eigenvalue column>" -> "<count column>".
+NEGATIVE_COUNT_COLUMNS = {EIGENVALUE_COLUMN: "tangent_negative_eigenvalues",
+                          ANTISYMMETRIC_EIGENVALUE_COLUMN: "tangent_negative_eigenvalues_antisym"}
 
 
 def fail(where: str, msg: str) -> typing.NoReturn:
@@ -97,6 +101,10 @@ class FiberSpec:
     pitch_deg: float = 0.0
     lead_mm: float = 0.0
     tension_only: bool = True
+    # The width, in I4 - 1, of a tension-only family's toe: the threads straighten over
+    # 0 < I4 - 1 < toe_I4 and their stiffness rises linearly there (materials.laws.Fiber); 0, the
+    # default, is the sharp kink.  Only for tension_only families.
+    toe_I4: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -449,4 +457,8 @@ def material_spec(where: str, table: dict[str, Any]) -> MaterialSpec:
             fail(f"{where}.fibers[{i}]", "pitch_deg and lead_mm must be finite numbers")
         if fb.pitch_deg and fb.lead_mm:
             fail(f"{where}.fibers[{i}].lead_mm", "give either pitch_deg or lead_mm, not both")
+        if not (math.isfinite(fb.toe_I4) and 0.0 <= fb.toe_I4 <= 0.05):
+            fail(f"{where}.fibers[{i}].toe_I4", f"{fb.toe_I4} must be in [0, 0.05] (a width in I4 - 1)")
+        if fb.toe_I4 and not fb.tension_only:
+            fail(f"{where}.fibers[{i}].toe_I4", "a toe is for a tension_only family")
     return spec

@@ -33,9 +33,9 @@ P_TARGET_MMHG = 120.0
 GASTROCNEMIUS = 5  # the chamber over the calf's belly, where the paper's sensor sits (scene files)
 
 # The scenes and the fidelities each is run at: the one chamber at two meshes (the mesh change),
-# the six-chamber cuffs at their default (coarse: 102k DOFs, 15-25 min each on 2 cores).  The Model B
-# and Model A cuffs are study inputs (studies/specs/cuff/), not shipped cases: past 100 mmHg neither
-# completes its cycle reliably on this mesh (docs/cuff.md).
+# the six-chamber cuffs at their default (coarse: 102k DOFs; Model B by arc length about 40 min,
+# Model A 8 min on 2 cores).  They are study inputs (studies/specs/cuff/), not shipped cases: too
+# large for the test suite, and each needs its solver settings (docs/cuff.md).
 SCENES = {CASES / "leg_chamber_sylgard184.toml": ("fast", "coarse"),
           Path("studies/specs/cuff/leg_cuffB_sylgard184.toml"): ("coarse",),
           Path("studies/specs/cuff/leg_cuffA_sylgard184.toml"): ("coarse",)}
@@ -106,7 +106,9 @@ def cuff_record(run: dict[str, Any], centres: list[float], contact_area: dict[in
         own = next((s for s in h if s[f"p{k}_mmHg"] >= P_TARGET_MMHG - 1e-9), None)
         c: dict[str, Any] = {"centre_x_mm": centres[k - 1], "reached_120mmHg": own is not None}
         if own is not None:
-            c["at_own_120mmHg"] = _at(own, k)
+            # every chamber's pressure then (a run by arc length lands near, not on, the kinks of
+            # the sequence: the next chamber may have begun to rise)
+            c["at_own_120mmHg"] = {**_at(own, k), "chambers_mmHg": [own[f"p{j}_mmHg"] for j in range(1, n + 1)]}
         if full is not None:
             c["all_full"] = {**_at(full, k), "contact_area_mm2": contact_area.get(k)}
         rec["chambers"][str(k)] = c

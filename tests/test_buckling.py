@@ -49,6 +49,32 @@ def test_ring_buckles_at_levy_pressure(tmp_path):
 
 
 @pytest.mark.slow
+def test_inertia_counts_every_levy_pressure_passed(tmp_path):
+    """The ring loaded past two of its Levy pressures in six equal steps: the count of the tangent's negative
+    eigenvalues (Sylvester's inertia of the LDL^T of its symmetric part) at each step equals the
+    number of buckling pressures p_n = (n^2 - 1) D / R^3 passed, n = 2, 4 (the quarter ring with
+    two mirror planes has the even n only): 1 from the first step (p_2 = 0.0114 kPa < 0.0125), 2
+    from the step at 0.0625 kPa (p_4 = 5 p_2 = 0.0572 kPa, 9 % inside either bracket).  The second
+    crossing is one the eigenvalue nearest zero cannot show (the n = 2 eigenvalue is already
+    negative), so it is recorded from the count alone ("unresolved"), as on the cuff on the leg."""
+    def edit(d):
+        d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, 0.075]]
+        d["solver"]["stability_eigenvalues"] = 1
+        d["stop"] = []
+    s = run(variant("ring_external", edit, dt_initial=1 / 6, dt_max=1 / 6), tmp_path, "ring")
+    assert s.status == "completed", s.message
+    E, nu = _elastic(0.1, 1.0)
+    D, R = E * 0.5 ** 3 / (12 * (1 - nu ** 2)), 10.0
+    levy_kPa = [(n * n - 1) * D / R ** 3 * 1e3 for n in (2, 4, 6)]
+    p = np.array([r["pressure_kPa"] for r in s.steps])
+    assert len(p) == 6
+    counts = [r["tangent_negative_eigenvalues"] for r in s.steps]
+    assert counts == [sum(pc < pk for pc in levy_kPa) for pk in p] == [1, 1, 1, 1, 2, 2]
+    crit = _critical(s)
+    assert [c["kind"] for c in crit] == ["unresolved", "unresolved"] and [c["step"] for c in crit] == [1, 5]
+
+
+@pytest.mark.slow
 def test_column_buckles_at_euler_load(tmp_path):
     """A clamped-pinned tube column: P = (4.4934 / L)^2 E I, reduced for shear (Engesser, Cowper's
     k of a hollow circle).  Measured sigma_cr = 0.7005 kPa at 2 mm, 0.6983 kPa at 1.4 mm against

@@ -112,6 +112,12 @@ MATERIALS = {
                        "scene.materials.lumen: no such volume (geometry has wall)"),
     "fiber_direction": (tube(lambda t: t.replace(MAT, MAT + '\nfibers = [{E_MPa = 1.0, direction = "spiral"}]')), [],
                         "scene.materials.wall.fibers[0].direction: unknown field 'spiral'"),
+    "fiber_toe_range": (tube(lambda t: t.replace(MAT, MAT + '\nfibers = [{E_MPa = 1.0, direction = "z", '
+                                                       'toe_I4 = 0.5}]')), [],
+                        "scene.materials.wall.fibers[0].toe_I4: 0.5 must be in [0, 0.05]"),
+    "fiber_toe_not_tension_only": (tube(lambda t: t.replace(MAT, MAT + '\nfibers = [{E_MPa = 1.0, direction = '
+                                                                  '"z", tension_only = false, toe_I4 = 1e-3}]')),
+                                   [], "scene.materials.wall.fibers[0].toe_I4: a toe is for a tension_only family"),
 }
 LOADS = {
     "bad_unit": (tube(lambda t: t.replace('unit = "kPa"', 'unit = "bar"')), [], "scene.pressure[0].unit"),

@@ -82,6 +82,35 @@ def test_fiber_is_inactive_in_compression():
     assert np.array_equal(with_f, without)
 
 
+@pytest.mark.parametrize("I4", [0.98, 1.0004, 1.0009, 1.0011, 1.05])
+def test_fiber_toe_stress_matches_closed_form(I4):
+    """A tension-only family with a toe of width d = 1e-3 in I4 - 1, stretched along its direction
+    into compression, inside the toe, just either side of its end, and well beyond: the UFL
+    energy's stress equals the closed form E/4 r(I4 - 1) of materials.laws.Fiber."""
+    iso, vol = NeoHookean(mu_MPa=0.1), Volumetric(kappa_MPa=10.0)
+    fiber = (Fiber(E_MPa=100.0, toe_I4=1e-3), np.array([1.0, 0.0, 0.0]))
+    F = np.diag([np.sqrt(I4), 1.0, 1.0])
+    s_ufl = ufl_cauchy(F, iso, vol, [fiber])
+    s_ref = closed_form_cauchy(F, iso, vol, [fiber])
+    assert np.linalg.norm(s_ufl - s_ref) <= 1e-10 * np.linalg.norm(s_ref)
+
+
+def test_fiber_toe_is_c1_in_stress_and_approaches_the_sharp_law():
+    """dW/dI4 is continuous with a continuous slope at both ends of the toe (0 and d), is zero in
+    compression, and taut threads carry E d / 8 less than the sharp law's E/4 (I4 - 1)."""
+    E, d = 100.0, 1e-3
+    toe, sharp = Fiber(E_MPa=E, toe_I4=d), Fiber(E_MPa=E)
+    h = 1e-9
+    for x0 in (0.0, d):
+        lo, mid, hi = toe.dpsi_np(1 + x0 - h), toe.dpsi_np(1 + x0), toe.dpsi_np(1 + x0 + h)
+        assert abs(hi - lo) < 1e-6 * E * d  # the stress is continuous
+        slope_lo, slope_hi = (mid - lo) / h, (hi - mid) / h
+        assert abs(slope_hi - slope_lo) < 1e-3 * E / 4  # and so is its derivative (W is C^2)
+    assert toe.dpsi_np(0.99) == 0.0
+    for x in (0.01, 0.1):
+        assert sharp.dpsi_np(1 + x) - toe.dpsi_np(1 + x) == pytest.approx(E * d / 8, rel=1e-9)
+
+
 def test_power_law_energy_reproduces_uniaxial_law():
     """Incompressible uniaxial nominal stress P = dW/dlam of the *energy* (by central
     differences of psi_iso, independent of the fit's own algebra) vs the raw law."""

@@ -25,6 +25,8 @@ def test_one_and_two_ranks_agree(case, tmp_path):
         scale = max(abs(r["tangent_eigenvalue_min_MPa_mm2"]) for r in runs[1])
         for a, b in zip(runs[1], runs[2]):
             assert abs(a["tangent_eigenvalue_min_MPa_mm2"] - b["tangent_eigenvalue_min_MPa_mm2"]) < 1e-6 * scale
+            # the inertia count is global (MUMPS ICNTL(13) = 1), not one rank's share
+            assert a["tangent_negative_eigenvalues"] == b["tangent_negative_eigenvalues"]
         crit = [json.loads((tmp_path / f"np{n}" / "sidecar.json").read_text())["stability"]["critical_points"]
                 for n in (1, 2)]
         assert len(crit[0]) == len(crit[1]) == 1 and crit[0][0]["t"] == pytest.approx(crit[1][0]["t"], rel=1e-6)
@@ -43,7 +45,8 @@ def test_bad_input_under_mpi_is_one_line(tmp_path):
 @pytest.mark.mpi
 def test_four_and_eight_ranks_agree_with_one(tmp_path):
     """The ring (2,979 DOFs, 396 cells) on 1, 4 and 8 ranks, more ranks than cores: the same
-    steps, radii and tangent eigenvalues to 1e-6, and the same critical pressure."""
+    steps, radii and tangent eigenvalues to 1e-6, the same negative-eigenvalue counts (0, then 1
+    at the last step), and the same critical pressure."""
     runs, crit = {}, {}
     for ranks in (1, 4, 8):
         out = tmp_path / f"np{ranks}"
@@ -59,6 +62,8 @@ def test_four_and_eight_ranks_agree_with_one(tmp_path):
         for a, b in zip(runs[1], runs[ranks]):
             assert a["inner_radius_mm"] == pytest.approx(b["inner_radius_mm"], rel=1e-6)
             assert abs(a["tangent_eigenvalue_min_MPa_mm2"] - b["tangent_eigenvalue_min_MPa_mm2"]) < 1e-6 * scale
+            # the inertia count is global (MUMPS ICNTL(13) = 1), not one rank's share
+            assert a["tangent_negative_eigenvalues"] == b["tangent_negative_eigenvalues"]
         assert crit[ranks] == pytest.approx(crit[1], rel=1e-6)
 
 
