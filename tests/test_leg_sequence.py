@@ -17,6 +17,9 @@ def _two_chambers(d):
                                                                          [3.0, 0.0]]},
                      {"surfaces": ["cavity_2"], "unit": "mmHg", "path": [[0.0, 0.0], [1.0, 0.0], [2.0, 120.0],
                                                                          [3.0, 0.0]]}]
+    # load stepping (the study's Model B runs by arc length, which lands near the kinks, not on
+    # them): what is tested is the ramp landing on every chamber's kinks
+    d["solver"].update(continuation="load", stability_eigenvalues=0)
     d["qoi"] = [q for q in d["qoi"] if q["name"].split("_")[-2:-1] in (["1"], ["2"])
                 or q["name"] in ("p1_mmHg", "p2_mmHg")]
 
