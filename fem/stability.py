@@ -144,11 +144,9 @@ class StabilityMonitor:
 
     def negative_count(self) -> int:
         """The number of negative eigenvalues of K_s = (K + K^T) / 2 at the K last assembled."""
-        if self._Kt is None:
+        if self._Kt is None:  # an empty Mat: petsc4py's transpose() without one is in place
             self._Kt = PETSc.Mat()
-            self.K.transpose(self._Kt)  # into a new matrix (petsc4py's transpose() is in place)
-        else:
-            self.K.transpose(self._Kt)  # reuse
+        self.K.transpose(self._Kt)  # a new matrix the first time, reused after
         # K_s made again each step: in parallel K^T's off-process columns are laid out unlike K's,
         # so the sum takes the general (pattern-merging) path
         if self._Ks is not None:

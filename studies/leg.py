@@ -33,8 +33,8 @@ P_TARGET_MMHG = 120.0
 GASTROCNEMIUS = 5  # the chamber over the calf's belly, where the paper's sensor sits (scene files)
 
 # The scenes and the fidelities each is run at: the one chamber at two meshes (the mesh change),
-# the six-chamber cuffs at their default (coarse: 102k DOFs; Model B by arc length about 40 min,
-# Model A 8 min on 2 cores).  They are study inputs (studies/specs/cuff/), not shipped cases: too
+# the six-chamber cuffs at their default (coarse: 102k DOFs; Model B by arc length 28 min to its
+# stall, Model A 6 min on 2 cores).  They are study inputs (studies/specs/cuff/), not shipped cases: too
 # large for the test suite, and each needs its solver settings (docs/cuff.md).
 SCENES = {CASES / "leg_chamber_sylgard184.toml": ("fast", "coarse"),
           Path("studies/specs/cuff/leg_cuffB_sylgard184.toml"): ("coarse",),

@@ -17,9 +17,9 @@ def _two_chambers(d):
                                                                          [3.0, 0.0]]},
                      {"surfaces": ["cavity_2"], "unit": "mmHg", "path": [[0.0, 0.0], [1.0, 0.0], [2.0, 120.0],
                                                                          [3.0, 0.0]]}]
-    # load stepping (the study's Model B runs by arc length, which lands near the kinks, not on
-    # them): what is tested is the ramp landing on every chamber's kinks
-    # and the sharp fabric law (with the toe the deflation at 39 mmHg fails its line search)
+    # load stepping, since what is tested is the ramp landing on every chamber's kinks (the study's
+    # Model B runs by arc length, which lands near them), and the sharp fabric law (with the toe
+    # this deflation fails its line search at 39 mmHg)
     d["solver"].update(continuation="load", stability_eigenvalues=0)
     for f in d["materials"]["base"]["fibers"]:
         f["toe_I4"] = 0.0
