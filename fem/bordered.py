@@ -72,6 +72,7 @@ class BorderedNewton(NewtonSolver):
         assert self.ksp is not None
         t_start = time.perf_counter()
         self.timers["assemble_s"] = 0.0
+        self._cut_where = ""
         a, b, du = self.x.duplicate(), self.x.duplicate(), self.x.duplicate()
         res_norm = math.inf
         try:
@@ -113,12 +114,13 @@ class BorderedNewton(NewtonSolver):
         finally:
             for v in (a, b, du):
                 v.destroy()
-        return self._fail(self.spec.max_it, res_norm, "diverged_max_it")
+        return self._fail(self.spec.max_it, res_norm, "diverged_max_it", where=True)
 
-    def _fail(self, its: int, norm: float, reason: str) -> NewtonResult:
+    def _fail(self, its: int, norm: float, reason: str, where: bool = False) -> NewtonResult:
+        """A failed solve; ``where``: self.b holds the last iterate's residual, to be located."""
         self._release_options()
         self._sync(self.x)
-        return NewtonResult(False, its, norm, reason)
+        return NewtonResult(False, its, norm, reason, where=self.where(residual_ready=True) if where else "")
 
 
 class VolumeControlledNewton(BorderedNewton):

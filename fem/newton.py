@@ -93,6 +93,7 @@ class NewtonResult:
     linear_iterations: int = 0
     assemble_s: float = 0.0
     solve_s: float = 0.0
+    where: str = ""  # of a failed solve: where its residual sits, where its updates were halved (fem.locate)
 
 
 class NewtonSolver:
@@ -115,6 +116,10 @@ class NewtonSolver:
         self.u, self.bcs, self.spec = u, bcs, spec
         self.min_jacobian = min_jacobian
         self.cuts = 0
+        # fem.locate.Locator of the displacement space (set by the run): a failed solve then says
+        # where; _cut_where is the cell of the last halved update of the current solve
+        self.locator: Any = None
+        self._cut_where = ""
         self.R = fem.form(R, jit_params=jit_params or {})
         self.dR = fem.form(dR, jit_params=jit_params or {})
         self.A = fpetsc.create_matrix(self.dR)
@@ -240,6 +245,8 @@ class NewtonSolver:
             self.u.x.scatter_forward()
             if self.min_jacobian(self.u) > 0.0:
                 break
+            if not changed and self.locator is not None and isinstance(self.min_jacobian, MinDetF):
+                self._cut_where = self.locator.cell(self.min_jacobian.values())
             y.scale(0.5)
             self.cuts += 1
             changed = True
@@ -308,9 +315,22 @@ class NewtonSolver:
         n = self.b.norm()
         return n if math.isfinite(n) else math.inf
 
+    def where(self, residual_ready: bool = False) -> str:
+        """Where the current iterate's residual sits and where the solve last halved an update
+        (empty without a locator).  ``residual_ready``: self.b already holds R at self.x."""
+        if self.locator is None:
+            return ""
+        if not residual_ready:
+            self._residual(None, self.x, self.b)
+        parts = [self.locator.residual(self.b)]
+        if self._cut_where:
+            parts.append(f"last update halved for {self._cut_where}")
+        return "; ".join(parts)
+
     def solve(self) -> NewtonResult:
         assert self.snes is not None
         self.timers["assemble_s"] = 0.0
+        self._cut_where = ""
         if not math.isfinite(self.residual_norm()):
             return NewtonResult(False, 0, math.inf, "non-finite residual at the initial guess")
         self.u.vector.copy(self.x)
@@ -328,9 +348,10 @@ class NewtonSolver:
         fnorm = self.snes.getFunctionNorm()
         self._sync(self.x)
         ok = reason > 0 and math.isfinite(fnorm)
+        where = "" if ok or not math.isfinite(fnorm) else self.where()
         return NewtonResult(ok, its, fnorm if math.isfinite(fnorm) else math.inf, _reason(reason),
                             self.snes.getLinearSolveIterations(), self.timers["assemble_s"],
-                            wall - self.timers["assemble_s"])
+                            wall - self.timers["assemble_s"], where)
 
 
 
@@ -363,8 +384,12 @@ class MinDetF:
         self.cells = np.arange(mesh.topology.index_map(3).size_local, dtype=np.int32)
         self.comm = mesh.comm
 
+    def values(self) -> np.ndarray:
+        """det F at the quadrature points, one row per owned cell."""
+        return self.expr.eval(self.cells)
+
     def __call__(self, u: fem.Function | None = None) -> float:
-        vals = self.expr.eval(self.cells)
+        vals = self.values()
         local = float(np.min(vals)) if vals.size else math.inf
         return self.comm.allreduce(local, op=MPI.MIN)
 

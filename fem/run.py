@@ -26,6 +26,7 @@ from scenes import (
 from .bordered import ArcLengthNewton, VolumeControlledNewton
 from .errors import SceneError
 from .imperfection import apply_imperfection
+from .locate import Locator
 from .newton import MinDetF, NewtonSolver
 from .output import ResultFolder, check_out, command_line, project_version, versions
 from .problem import build_mechanics
@@ -130,6 +131,8 @@ def run_scene(
         else:
             solver = NewtonSolver(mech.R, mech.dR, mech.state, mech.bcs, scene.solver, min_jacobian=min_j,
                                   fields=mech.field_dofs())
+        if not mech.mixed:  # a failed step then says where its residual sits (fem.locate)
+            solver.locator = Locator(mech.V, mech.cell_tags, mech.cell_names)
         if fields or render:
             folder.open_fields(mech, xdmf=fields)
         # the tangent's eigenvalues per history column: the model as meshed, and with
@@ -261,7 +264,8 @@ def run_scene(
                 "linear_solve_s": sum(s.solve_s for s in result.steps)}
         folder.write_history(rows, units)
         peak_file = None
-        if peak["u"] is not None and rows and peak["step"] < len(rows):
+        # the top of a cycle, or with no final_state.vtu (--no-render) the last step too
+        if peak["u"] is not None and rows and (peak["step"] < len(rows) or not render):
             last = mech.u.x.array.copy()
             mech.u.x.array[:] = peak["u"]
             peak_file = folder.write_state("peak_state.vtu")

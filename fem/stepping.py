@@ -69,6 +69,13 @@ def _converged(steps: list[StepRecord], t: float, dt: float, res: Any, t0: float
     return values
 
 
+def _why(res: Any, jmin: float) -> str:
+    """Why a step failed, and where (fem.locate) when the solve could say."""
+    if res.converged:
+        return f"det F = {jmin:.3g} <= 0 at a quadrature point"
+    return f"{res.reason}; {res.where}" if getattr(res, "where", "") else res.reason
+
+
 def next_time(t: float, dt: float, span: float, t_end: float, stops: list[float]) -> float:
     """The end of the next step from t: dt (a fraction of the path) later, but never past the
     next breakpoint or t_end; a remainder below 1e-9 of the path is taken along."""
@@ -179,7 +186,7 @@ def ramp(
                 return RampResult(steps, True, True, reason, t, fails, total_its)
             continue
         fails += 1
-        why = res.reason if not res.converged else f"det F = {jmin:.3g} <= 0 at a quadrature point"
+        why = _why(res, jmin)
         if progress:
             progress(f"  step to {describe(t_new)} failed ({why}, {res.iterations} its); halving dt")
         u_n.copy(u.vector)
@@ -265,7 +272,7 @@ def arc_length(
                                   f"({describe(solver.lam)})", solver.lam, fails, total_its)
             continue
         fails += 1
-        why = res.reason if not res.converged else f"det F = {jmin:.3g} <= 0 at a quadrature point"
+        why = _why(res, jmin)
         if progress:
             progress(f"  arc-length step from {describe(lam_from)} failed ({why}, {res.iterations} its); "
                      "halving ds")

@@ -8,7 +8,8 @@
                      (the model mirrored on the symmetry planes it is cut on), curved P2 faces,
                      the undeformed outline, a colour bar of |u| in mm.
 ``peak_state.vtu``   the same at the step of the largest total applied pressure, where that is
-                     not the last step (the top of a cycle; fem.run).
+                     not the last step (the top of a cycle; fem.run), or where no
+                     final_state.vtu is written (``--no-render``).
 ``view.py``          a ParaView script of the same view (``fem/paraview_view.py``): ``xvfb-run -a
                      pvpython view.py`` writes ``view.png`` beside it, ``paraview
                      --script=view.py`` opens it; ``--series`` reads ``fields.xdmf`` instead.

@@ -33,8 +33,8 @@ P_TARGET_MMHG = 120.0
 GASTROCNEMIUS = 5  # the chamber over the calf's belly, where the paper's sensor sits (scene files)
 
 # The scenes and the fidelities each is run at: the one chamber at two meshes (the mesh change),
-# the six-chamber cuffs at their default (coarse: 102k DOFs; Model B by arc length 28 min to its
-# stall, Model A 6 min on 2 cores).  They are study inputs (studies/specs/cuff/), not shipped cases: too
+# the six-chamber cuffs at their default (coarse: 102k DOFs; Model B 25 min, Model A 3 min on 2
+# cores).  They are study inputs (studies/specs/cuff/), not shipped cases: too
 # large for the test suite, and each needs its solver settings (docs/cuff.md).
 SCENES = {CASES / "leg_chamber_sylgard184.toml": ("fast", "coarse"),
           Path("studies/specs/cuff/leg_cuffB_sylgard184.toml"): ("coarse",),
@@ -106,8 +106,8 @@ def cuff_record(run: dict[str, Any], centres: list[float], contact_area: dict[in
         own = next((s for s in h if s[f"p{k}_mmHg"] >= P_TARGET_MMHG - 1e-9), None)
         c: dict[str, Any] = {"centre_x_mm": centres[k - 1], "reached_120mmHg": own is not None}
         if own is not None:
-            # every chamber's pressure then (a run by arc length lands near, not on, the kinks of
-            # the sequence: the next chamber may have begun to rise)
+            # every chamber's pressure then (load stepping lands on the kinks of the sequence; a
+            # run by arc length lands near them, and the next chamber may have begun to rise)
             c["at_own_120mmHg"] = {**_at(own, k), "chambers_mmHg": [own[f"p{j}_mmHg"] for j in range(1, n + 1)]}
         if full is not None:
             c["all_full"] = {**_at(full, k), "contact_area_mm2": contact_area.get(k)}
@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "leg_summary.json").write_text(json.dumps(summary, indent=1))
     figures(runs, summary, args.out)
     print(f"[leg] summary -> {args.out / 'leg_summary.json'}")
-    # a run that ended short (exit 3: Model B at its stall) is a reported result, not a failed study
+    # a run that ended short (exit 3) is a reported result, not a failed study
     failed = [n for n, r in runs.items() if r.get("status") not in ("completed", "stopped", "incomplete")]
     return 1 if failed else 0
 

@@ -150,7 +150,12 @@ def figures(runs: dict[str, dict[str, Any]], summary: dict[str, Any], out: Path)
     six = [n for n in (b, a) if runs.get(n, {}).get("history") and "chambers" in summary["runs"].get(n, {})]
     if six:
         sequence(runs, summary, out, six[0], a if six[0] == b else "")
-    full = [n for n in (b, a) if n in runs and (out / n / "peak_state.vtu").exists()]
+    # the skin map reads the interface CSVs of the largest total pressure, the render a VTU of
+    # that state (Model B's all-full state is Model A's at 24 s: an elastic, quasi-static path)
+    full = [n for n in (b, a) if n in runs and (out / n / "interface_skin_contact_6.csv").exists()
+            and summary["runs"].get(n, {}).get("all_full_t_s") is not None]
     if full:
         skin_map(runs, out, full[0])
-        render(out, full[0])
+    state = [n for n in (b, a) if n in runs and (out / n / "peak_state.vtu").exists()]
+    if state:
+        render(out, state[0])

@@ -17,12 +17,9 @@ def _two_chambers(d):
                                                                          [3.0, 0.0]]},
                      {"surfaces": ["cavity_2"], "unit": "mmHg", "path": [[0.0, 0.0], [1.0, 0.0], [2.0, 120.0],
                                                                          [3.0, 0.0]]}]
-    # load stepping, since what is tested is the ramp landing on every chamber's kinks (the study's
-    # Model B runs by arc length, which lands near them), and the sharp fabric law (with the toe
-    # this deflation fails its line search at 39 mmHg)
-    d["solver"].update(continuation="load", stability_eigenvalues=0)
-    for f in d["materials"]["base"]["fibers"]:
-        f["toe_I4"] = 0.0
+    # the study's solver (load stepping, which lands on every chamber's kinks) without its
+    # stability monitor
+    d["solver"].update(stability_eigenvalues=0)
     d["qoi"] = [q for q in d["qoi"] if q["name"].split("_")[-2:-1] in (["1"], ["2"])
                 or q["name"] in ("p1_mmHg", "p2_mmHg")]
 

@@ -130,3 +130,18 @@ def test_a_cycle_keeps_its_top_in_peak_state(tmp_path):
     r_def = np.hypot(m.points[inner, 0] + u[inner, 0], m.points[inner, 1] + u[inner, 1])
     assert r_def.mean() == pytest.approx(top["inner_radius_mm"], rel=2e-3)
     assert not (tmp_path / "cycle" / "final_state.vtu").exists()  # no render asked
+
+
+def test_a_ramp_without_render_keeps_its_last_state(tmp_path):
+    """With no render there is no final_state.vtu, so a ramp whose largest pressure is its last
+    step writes that state as peak_state.vtu (the leg study renders Model B's all-full state
+    from it)."""
+    from fem.run import run_scene
+
+    summary = run_scene(ROOT / "cases" / "tube_neohooke.toml", out=tmp_path / "ramp", quiet=True, fields=True,
+                        render=False)
+    assert summary.ok
+    side = json.loads((tmp_path / "ramp" / "sidecar.json").read_text())
+    steps = json.loads((tmp_path / "ramp" / "history.json").read_text())["steps"]
+    assert side["peak_state"]["step"] == len(steps)
+    assert (tmp_path / "ramp" / "peak_state.vtu").exists() and not (tmp_path / "ramp" / "final_state.vtu").exists()
