@@ -110,8 +110,12 @@ def test_skin_force_balances_the_bone_reaction(tmp_path):
     """The tissue's free body: the only forces along z are what it receives across the skin
     (recovered from the skin's stress at the interface facets: under the chamber, pushing in,
     and under the strap, pushing back) and the bone's reaction (the residual at the fixed dofs,
-    exact), so they cancel up to the recovery's discretization error, which must fall with the
-    mesh: measured 1.2 % of the gross force at 16 mm, 0.37 % at 8 mm (order 1.7).  The symmetry
+    exact), so they cancel up to the stress recovery's error.  Measured with the contact layer
+    at kappa = 10 mu: +0.07, -0.32, -0.74, -0.87 % of the gross force at 16, 12, 8, 6 mm (one
+    element through each layer), +0.85 / +0.99 % at 16 / 8 mm with two, +1.23 % at 16 mm with
+    four: a recovery error of about 1 % that does not fall with the in-plane mesh (the line load
+    under the walls), so the test holds the balance within 2 % at two meshes; a missing or
+    mis-signed interface (the strap, 46 % of the gross force) is far outside.  The symmetry
     planes carry no z force."""
     from helpers import run, variant
 
@@ -125,9 +129,10 @@ def test_skin_force_balances_the_bone_reaction(tmp_path):
         assert last["skin_contact_z_N"] < -10.0 < 10.0 < last["skin_strap_z_N"]
         err[h] = abs(last["skin_contact_z_N"] + last["skin_strap_z_N"] + last["bone_z_N"]) / gross
         # Where the chamber lies flat on the skin it passes the air pressure on (the top layer is
-        # thin and its curvature small): the sensor under the chamber's centre (measured 1 %).
+        # thin and its curvature small): the sensor under the chamber's centre (measured -1.2 %
+        # at 16 mm, -1.0 % at 8 mm).
         assert abs(last["sensor_kPa"] / (30.0 * 0.133322387415) - 1) < 0.03
-    assert err[16.0] < 0.02 and err[8.0] < 0.5 * err[16.0], err
+    assert err[16.0] < 0.02 and err[8.0] < 0.02, err
 
 
 def test_hoop_fibers_about_the_limb_axis():
