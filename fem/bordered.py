@@ -179,8 +179,8 @@ class ArcLengthNewton(BorderedNewton):
     (u_n, lam_n) the last converged state and (du_p, dlam_p) the predictor increment of arc
     length ds, |du_p|^2 + psi^2 dlam_p^2 = ds^2: the corrections stay in the plane normal to the
     predictor, so the iteration passes limit points of lam (there d lam / ds = 0).  r = dR/dlam
-    by differences (the follower pressure and gravity are linear in their load, so it is exact
-    to round-off), c = du_p, c_q = psi^2 dlam_p.  The predictor is the tangent, K du_t = -r,
+    is the loads' own load vector (``fem.loads``; each term is linear in its parameter),
+    c = du_p, c_q = psi^2 dlam_p.  The predictor is the tangent, K du_t = -r,
     du_p = dlam_p du_t, dlam_p = +-ds / sqrt(|du_t|^2 + psi^2), its sign that of the previous
     increment's projection on it.  psi^2 = |du_t|^2 at the reference state: at the start the
     load and the displacement weigh the same.  Converged when ||R|| <= max(atol, rtol ||lam r||)
@@ -190,9 +190,12 @@ class ArcLengthNewton(BorderedNewton):
     name = "arc_length"
 
     def __init__(self, R: ufl.Form, dR: ufl.Form, u: fem.Function, bcs: list, spec: SolverSpec,
-                 set_load: Callable[[float], None], lam_scale: float,
+                 set_load: Callable[[float], None], load_vector: ufl.Form | None,
                  min_jacobian: Callable[[fem.Function], float] | None = None) -> None:
-        self.set_load, self.h = set_load, 1e-7 * lam_scale
+        """``set_load(lam)`` sets every load at lam; ``load_vector`` is dR/dlam there (UFL, e.g.
+        ``Mechanics.load_vector``), None when no load depends on lam (then there is no path)."""
+        self.set_load = set_load
+        self.load_form = fem.form(load_vector) if load_vector is not None else None
         self.lam = self.lam_n = 0.0
         self.psi2 = self.ds = self.dlam_p = self.dlam_prev = 0.0
         super().__init__(R, dR, u, bcs, spec, min_jacobian=min_jacobian)
@@ -202,13 +205,12 @@ class ArcLengthNewton(BorderedNewton):
         self.du_prev.set(0.0)
 
     def _load_vector(self, x: PETSc.Vec) -> None:
-        """self.r = dR/dlam at (x, lam), by a forward difference; self.b = R(x, lam)."""
-        self.set_load(self.lam + self.h)
-        self._residual(None, x, self.r)
-        self.set_load(self.lam)
-        self._residual(None, x, self.b)
-        self.r.axpy(-1.0, self.b)
-        self.r.scale(1.0 / self.h)
+        """self.b = R(x, lam) and self.r = dR/dlam at (x, lam), zero at the fixed dofs."""
+        self._residual(None, x, self.b)  # syncs x into u first: the load vector reads it
+        if self.load_form is None:
+            self.r.set(0.0)
+        else:
+            assemble_free(self.r, self.load_form, self.bcs)
 
     def tangent(self) -> tuple[PETSc.Vec, float]:
         """(du_t, |du_t|^2) at the converged state: K du_t = -dR/dlam."""
@@ -223,6 +225,7 @@ class ArcLengthNewton(BorderedNewton):
 
     def start(self) -> float:
         """At the reference state: psi^2 = |du_t|^2, which is returned."""
+        self.set_load(self.lam)  # every load at lam = 0, its rate dR/dlam with it
         du_t, self.psi2 = self.tangent()
         du_t.destroy()
         return self.psi2

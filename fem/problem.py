@@ -1,12 +1,13 @@
 """The finite-strain boundary-value problem of a scene.
 
-Total potential (reference configuration, mm-N-MPa):
-    Pi(u) = sum_regions int W_r(F) dX  -  int b . u dX
-and the residual adds the follower pressure of every pressurized surface:
-    R(u; v) = dPi(u; v) + sum_s p_s int J F^-T N . v dA,
-i.e. the traction -p n da of the air on the deformed wall, pulled back with Nanson's
-formula.  The tangent is the Gateaux derivative of R, so it contains the (non-symmetric)
-load stiffness of the follower pressure.
+Stored energy (reference configuration, mm-N-MPa):
+    Pi(u) = sum_regions int W_r(F) dX,
+and the residual adds one term per load (fem.loads): the weight -s(t) int rho g . v dX, the
+follower pressure of every pressurized surface p_s(t) int J F^-T N . v dA (the traction -p n da
+of the air on the deformed wall, pulled back with Nanson's formula), the contact penalty:
+    R(u; v, t) = dPi(u; v) + sum_k R_k(u; v, t).
+The tangent is the Gateaux derivative of R, so it contains the (non-symmetric) load stiffness
+of the follower pressure; ``Mechanics.load_vector`` is dR/dt.
 """
 
 from __future__ import annotations
@@ -27,61 +28,16 @@ from scenes import COMPONENTS, Fidelity, Scene
 
 from .errors import SceneError
 from .fibers import fiber_direction
-
-
-def deformed_area_normal(F, N):
-    """Nanson's formula: n da = J F^-T N dA, the deformed area-weighted normal."""
-    return ufl.det(F) * ufl.inv(F).T * N
-
-
-def follower_pressure(p: fem.Constant, F, N, v, ds):
-    """Virtual work of a pressure p that follows the deformed surface: p J F^-T N . v."""
-    return p * ufl.dot(deformed_area_normal(F, N), v) * ds
-
-
-def cavity_volume_form(u, F, N, ds, axes: tuple[int, ...] = (0, 1, 2)):
-    """Enclosed volume of the cavity a wall surface bounds (divergence theorem on the cavity):
-    V = (1/d) int x . n_c da, with n_c = -n the cavity's outward normal, x = X + u and
-    n da = J F^-T N dA.  Symmetry planes through the origin contribute x . n = 0, so a cut
-    cavity needs no closing faces; d = len(axes) components of x are summed."""
-    x = ufl.SpatialCoordinate(u.function_space.mesh) + u
-    n = deformed_area_normal(F, N)
-    return -sum(x[i] * n[i] for i in axes) / len(axes) * ds
-
-
-@dataclass
-class VolumeControl:
-    """The volume-controlled cavity: its pressure p (MPa, a global unknown, held in a Constant
-    that the residual already uses), the load vector dR/dp, the volume and its derivative."""
-
-    p: fem.Constant
-    spec: object
-    dR_dp: ufl.Form
-    volume: ufl.Form
-    dvolume: ufl.Form
-    V0_mm3: float = 0.0  # model cavity at u = 0
-    target_mm3: float = 0.0
-
-    def set_target(self, t: float) -> None:
-        self.target_mm3 = self.V0_mm3 + self.spec.added_volume_mm3(t) / self.spec.volume_scale
-
-    def measure_reference(self, comm: MPI.Comm) -> None:
-        """V0 = the cavity of the reference geometry (again after an imperfection moved it), target t = 0."""
-        self.V0_mm3 = comm.allreduce(fem.assemble_scalar(self.volume), op=MPI.SUM)
-        self.set_target(0.0)
-
-
-@dataclass
-class Contact:
-    """Penalty contact with a rigid plane x_axis = plane: penetration g = x_axis - plane."""
-
-    spec: object
-    axis: int
-    plane: float
-    penetration: ufl.core.expr.Expr
-    pressure: ufl.core.expr.Expr  # k <g>_+, the penalty traction per reference area (MPa)
-    ds: ufl.Measure
-    deformed_area: ufl.core.expr.Expr  # |J F^-T N|, da / dA
+from .loads import (
+    Contact,
+    FollowerPressure,
+    Gravity,
+    LoadSet,
+    VolumeControl,
+    cavity_volume_form,
+    deformed_area_normal,
+    follower_pressure,
+)
 
 
 @dataclass
@@ -117,6 +73,8 @@ class Mechanics:
     u_map: np.ndarray | None = None
     # tied interfaces measured by "interface" QoIs, (surface, receiving region) -> fem.interface.InterfaceFacets
     interfaces: dict[tuple[str, str], Any] = field(default_factory=dict)
+    # every load as an object (fem.loads): set_load(t) drives them all, load_vector is dR/dt
+    loads: LoadSet = field(default_factory=LoadSet)
 
     def __post_init__(self) -> None:
         if self.state is None:
@@ -173,13 +131,14 @@ class Mechanics:
         return bcs
 
     def set_load(self, t: float) -> None:
-        """Prescribed pressures take their value at t; a volume-controlled cavity its target
-        volume (its pressure is solved for)."""
-        for const, spec in self.pressures:
-            if spec.control == "pressure":
-                const.value = spec.value_MPa(t)
-        if self.volume_control is not None:
-            self.volume_control.set_target(t)
+        """Every load at t (fem.loads): prescribed pressures their value, a volume-controlled
+        cavity its target volume (its pressure is solved for), a ramped gravity its factor."""
+        self.loads.set_load(t)
+
+    @property
+    def load_vector(self) -> ufl.Form | None:
+        """dR/dt at the current state (the UFL form; None when no load depends on t)."""
+        return self.loads.load_vector
 
     def pressure_MPa(self) -> list[float]:
         return [float(c.value) for c, _ in self.pressures]
@@ -261,6 +220,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         materials = {name: resolve_material(name, spec) for name, spec in scene.materials.items()}
     Pi = 0
     densities = {}
+    body = []  # (rho g, dx of the region) of every region with a density
     has_slack = any(f.tension_only for m in materials.values() for f, _ in m.fibers)
     slack = fem.Constant(mesh, PETSc.ScalarType(0.0)) if has_slack else None
     for name, mat in materials.items():
@@ -273,9 +233,15 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         Pi = Pi + Wd * dx(tags.cells[name])
         if scene.gravity_m_s2 is not None and mat.density_kg_m3 > 0:
             # rho g in N/mm^3: kg/m^3 * m/s^2 = N/m^3 = 1e-9 N/mm^3
-            b = ufl.as_vector([1e-9 * mat.density_kg_m3 * g for g in scene.gravity_m_s2])
-            Pi = Pi - ufl.dot(b, disp) * dx(tags.cells[name])
+            body.append((ufl.as_vector([1e-9 * mat.density_kg_m3 * g for g in scene.gravity_m_s2]),
+                         dx(tags.cells[name])))
     R = ufl.derivative(Pi, state, w_test)
+    # The loads (fem.loads), each one term of R with its own parameter and dR/dt
+    loads = LoadSet()
+    if body:
+        gravity = Gravity.on(mesh, body, v, scene.t_end, ramped=not scene.pressures)
+        loads.loads.append(gravity)
+        R = R + gravity.residual
     N = ufl.FacetNormal(mesh)
     pressures = []
     volume_control = None
@@ -283,12 +249,17 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         p = fem.Constant(mesh, PETSc.ScalarType(0.0))
         ids = facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces)
         walls = sum((ds(fid) for fid in ids[1:]), ds(ids[0]))
-        R = R + follower_pressure(p, F, N, v, walls)
         pressures.append((p, spec))
         if spec.control == "volume":
             vol = cavity_volume_form(u, F, N, walls, tuple(COMPONENTS[a] for a in spec.volume_axes))
             volume_control = VolumeControl(p, spec, fem.form(follower_pressure(1.0, F, N, v, walls)),
-                                           fem.form(vol), fem.form(ufl.derivative(vol, u, v)))
+                                           fem.form(vol), fem.form(ufl.derivative(vol, u, v)), name=f"pressure[{i}]")
+            loads.loads.append(volume_control)
+            R = R + follower_pressure(p, F, N, v, walls)
+        else:
+            load = FollowerPressure.on(mesh, f"pressure[{i}]", spec, p, F, N, v, walls)
+            loads.loads.append(load)
+            R = R + load.residual
     contact = None
     if scene.contact is not None:
         cs = scene.contact
@@ -305,6 +276,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         R = R + ufl.derivative(Pi_c, u, v)
         n = deformed_area_normal(F, N)
         contact = Contact(cs, axis, plane, g, cs.penalty_MPa_per_mm * g_pos, ds(fid), ufl.sqrt(ufl.dot(n, n)))
+        loads.loads.append(contact)
     dR = ufl.derivative(R, state, d_state)
 
     fdim = mesh.topology.dim - 1
@@ -330,7 +302,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     F_out = ufl.variable(ufl.Identity(3) + ufl.grad(u)) if mixed else F
     return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F_out, R, dR, bcs,
                      pressures, materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
-                     volume_control, contact, slack, state, np.asarray(u_map) if mixed else None)
+                     volume_control, contact, slack, state, np.asarray(u_map) if mixed else None, loads=loads)
 
 
 def _refuse_in_mixed(scene: Scene) -> None:

@@ -123,9 +123,9 @@ def run_scene(
         min_j = MinDetF(mech.state, fid.quadrature_degree, ufl.split(mech.state)[0] if mech.mixed else None)
         arc = scene.solver.continuation == "arc_length"
         if arc:
-            solver = ArcLengthNewton(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, mech.set_load, scene.t_end,
-                                     min_jacobian=min_j)
-        elif mech.volume_control is not None:
+            solver = ArcLengthNewton(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, mech.set_load,
+                                     mech.load_vector, min_jacobian=min_j)
+        elif scene.solver.continuation == "volume":
             solver = VolumeControlledNewton(mech.R, mech.dR, mech.u, mech.bcs, scene.solver, mech.volume_control,
                                             min_jacobian=min_j)
         else:
@@ -147,8 +147,8 @@ def run_scene(
                 sets[ANTISYMMETRIC_EIGENVALUE_COLUMN] = mech.antisymmetric_bcs(scene.solver.stability_antisymmetric_bc)
             for column, bcs in sets.items():
                 monitors[column] = StabilityMonitor(solver.dR, solver.R, mech.u, bcs,
-                                                    scene.solver.stability_eigenvalues, mech.set_load, scene.t_end,
-                                                    dR_dp=vc.dR_dp if vc is not None else None,
+                                                    scene.solver.stability_eigenvalues,
+                                                    dR_dp=vc.dR_dp if vc is not None else mech.load_vector,
                                                     antisymmetric=column == ANTISYMMETRIC_EIGENVALUE_COLUMN)
         t_setup = time.perf_counter()
 

@@ -80,11 +80,10 @@ class StabilityMonitor:
     u: fem.Function
     bcs: list
     n: int
-    set_load: Callable[[float], None]
-    span: float
-    # the load vector: dR/dp of a volume-controlled cavity's pressure p (its ufl form; the
+    # the load vector (its ufl form): dR/dp of a volume-controlled cavity's pressure p (the
     # eigenvalues are then those of the displacement block, the pressure-controlled tangent,
-    # whose zero is the pressure's extremum along the volume path), or None: dR/dt by differences
+    # whose zero is the pressure's extremum along the volume path), else the loads' dR/dt
+    # (Mechanics.load_vector); None when no load depends on t
     dR_dp: Any = None
     # the bcs are those of the modes antisymmetric about a mirror plane (Mechanics.antisymmetric_bcs)
     antisymmetric: bool = False
@@ -103,7 +102,7 @@ class StabilityMonitor:
         self.M = fpetsc.assemble_matrix(fem.form(ufl.inner(w, v) * ufl.dx), self.bcs, diagonal=0.0)
         self.M.assemble()
         self._prev = self.K.createVecRight()
-        self._f, self._r = fpetsc.create_vector(self.R), fpetsc.create_vector(self.R)
+        self._f = fpetsc.create_vector(self.R)
         self._dR_dp = fem.form(self.dR_dp) if self.dR_dp is not None else None
         self._mode = fem.Function(V)
         self._mean = [fem.form(self._mode[i] * ufl.dx) for i in range(3)]
@@ -178,16 +177,11 @@ class StabilityMonitor:
         return sorted(found, key=lambda p: p[0])
 
     def _load_alignment(self, t: float, phi: PETSc.Vec) -> float:
-        """|phi . f| / (|phi| |f|) with f = dR/dp (volume control) or f = (R(u; t + h) - R(u; t)) / h,
-        h = 1e-6 of the path (a step's state: the residual's Dirichlet rows are those of u)."""
-        if self._dR_dp is not None:
-            assemble_free(self._f, self._dR_dp, self.bcs)
-        else:
-            for t_i, vec in ((t + 1e-6 * self.span, self._f), (t, self._r)):
-                self.set_load(t_i)
-                assemble_free(vec, self.R, self.bcs)
-            self.set_load(t)
-            self._f.axpy(-1.0, self._r)
+        """|phi . f| / (|phi| |f|) with f the load vector (``dR_dp``) at the step's state; nan
+        without one."""
+        if self._dR_dp is None:
+            return math.nan
+        assemble_free(self._f, self._dR_dp, self.bcs)
         nf, nphi = self._f.norm(), phi.norm()
         return abs(phi.dot(self._f)) / (nf * nphi) if nf > 0 and nphi > 0 else math.nan
 

@@ -1,10 +1,15 @@
-"""The load stepping: one quasi-static driver for every scene.
+"""The stepping: the continuation strategies as generators of converged states.
 
-``ramp`` drives a load parameter t from t_start to t_end with adaptive steps.  It grows the step
-after easy solves and halves it after a failed one (no convergence, a non-finite residual,
-det F <= 0 at a quadrature point).  After a failure it rebuilds the solver, and below dt_min
-it stops with a report of the last converged load.  Unconverged states are never handed to the
-callbacks.
+A strategy is an iterable (``LoadSteps``, ``ArcLengthSteps``): iterating it yields one
+``StepRecord`` per converged step, after the state, the load and the step size have moved on
+to it; when it is exhausted (or the consumer stops early), its ``result`` says how the path
+ended.  The step size is a ``StepController``'s: it grows after easy solves and halves after a
+failed one (no convergence, a non-finite residual, det F <= 0 at a quadrature point), and below
+dt_min the path stops with a report of the last converged load.  After a failure the solver is
+rebuilt.  Unconverged states are never yielded nor handed to the callbacks.
+
+``ramp`` and ``arc_length`` drive a strategy to its end (or to a scene's stop criterion): the
+one loop every scene runs.  FElupe's ``Step.generate`` is the model.
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -93,6 +98,227 @@ def snap_to_breakpoint(t: float, stops: list[float], span: float) -> float:
     return next((b for b in stops if abs(b - t) <= 1e-9 * span), t)
 
 
+@dataclass
+class StepController:
+    """The step size dt, as a fraction of the path (load stepping) or of the reference arc length:
+    x``grow`` after a solve of at most ``easy_iterations`` Newton iterations (up to dt_max), halved
+    after a failure; ``rejected`` is False once dt has fallen below dt_min."""
+
+    dt: float
+    dt_min: float
+    dt_max: float
+    easy_iterations: int = 5
+    grow: float = 1.5
+
+    def accepted(self, iterations: int) -> None:
+        if iterations <= self.easy_iterations:
+            self.dt = min(self.dt * self.grow, self.dt_max)
+
+    def rejected(self) -> bool:
+        self.dt *= 0.5
+        return self.dt >= self.dt_min
+
+
+class _Path:
+    """What both strategies share: the records, the counters, the result once ended."""
+
+    def __init__(self, control: StepController, on_converged: Callable[[float], dict[str, float]],
+                 progress: Callable[[str], None] | None, min_jacobian: Callable[[], float] | None,
+                 describe: Callable[[float], str]) -> None:
+        self.control, self.on_converged, self.progress = control, on_converged, progress
+        self.min_jacobian, self.describe = min_jacobian, describe
+        self.steps: list[StepRecord] = []
+        self.fails = self.total_its = 0
+        self.done = False  # the last yielded step ended the path (no stop criterion applies to it)
+        self.result: RampResult | None = None
+
+    def _end(self, completed: bool, message: str, t: float, stopped_early: bool = False) -> None:
+        self.done = True
+        self.result = RampResult(self.steps, completed, stopped_early, message, t, self.fails, self.total_its)
+
+    def stop(self, reason: str, t: float) -> RampResult:
+        """End the path at the last yielded step, for the consumer's stop criterion ``reason``."""
+        self._end(True, reason, t, stopped_early=True)
+        assert self.result is not None
+        return self.result
+
+    def _jmin(self, res: Any) -> float:
+        return (self.min_jacobian() if self.min_jacobian else 1.0) if res.converged else -math.inf
+
+    def _interrupted(self, comm: MPI.Comm, t: float) -> bool:
+        signum = comm.allreduce(INTERRUPT["signal"], op=MPI.MAX)
+        if signum:
+            self._end(False, f"interrupted by signal {signum} after {len(self.steps)} converged steps; last "
+                             f"converged {self.describe(t)}", t)
+        return bool(signum)
+
+
+class LoadSteps(_Path):
+    """Load stepping: t from t_start to t_end, Newton at each prescribed load (see ``ramp``)."""
+
+    def __init__(self, solver: NewtonSolver, set_load: Callable[[float], None], t_start: float, t_end: float,
+                 control: StepController, on_converged: Callable[[float], dict[str, float]] = lambda t: {},
+                 progress: Callable[[str], None] | None = None, min_jacobian: Callable[[], float] | None = None,
+                 breakpoints: tuple[float, ...] = (), slack: object | None = None,
+                 describe: Callable[[float], str] = lambda t: f"t={t:.6g}", predictor: str = "secant") -> None:
+        super().__init__(control, on_converged, progress, min_jacobian, describe)
+        self.solver, self.set_load, self.t_start, self.t_end = solver, set_load, t_start, t_end
+        self.slack, self.predictor = slack, predictor
+        self.stops = sorted(b for b in breakpoints if t_start < b < t_end)
+        self.t = t_start
+
+    def __iter__(self) -> Iterator[StepRecord]:
+        solver, u, ctl = self.solver, self.solver.u, self.control
+        u_n = u.vector.copy()
+        u_nm1 = u.vector.copy()
+        t, t_prev = self.t_start, None
+        span, stops, t_end = self.t_end - self.t_start, self.stops, self.t_end
+        comm = u.function_space.mesh.comm
+        while t < t_end - 1e-12 * span:
+            if self._interrupted(comm, t):
+                return
+            t_new = next_time(t, ctl.dt, span, t_end, stops)
+            t0 = time.perf_counter()
+            self.set_load(t_new)
+            predicted = self.predictor == "tangent" and bool(self.steps) and solver.tangent_predict()
+            if not predicted and t_prev is not None and self.predictor != "none":
+                # Secant predictor u_n + (dt/dt_prev)(u_n - u_{n-1}).
+                w = (t_new - t) / (t - t_prev)
+                u_n.copy(u.vector)
+                u.vector.axpy(w, u_n - u_nm1)
+                u.x.scatter_forward()
+                if not math.isfinite(solver.residual_norm()):
+                    u_n.copy(u.vector)
+                    u.x.scatter_forward()
+            res = solver.solve()
+            if self.slack is not None and not self.steps and not res.converged:
+                res = self._slack_continuation(res, u_n)
+            self.total_its += res.iterations
+            jmin = self._jmin(res)
+            if res.converged and jmin > 0.0:
+                _converged(self.steps, t_new, t_new - t, res, t0, jmin, self.on_converged, self.progress,
+                           self.describe, f"dt={t_new - t:.3g}")
+                u_n.copy(u_nm1)
+                u.vector.copy(u_n)
+                # The load path has a kink at a breakpoint: do not extrapolate across it.
+                landed = snap_to_breakpoint(t_new, stops, span)
+                t_prev, t = (None if landed in stops else t), landed
+                self.t = t
+                ctl.accepted(res.iterations)
+                yield self.steps[-1]  # the consumer's stop criterion applies to every step, the last too
+                continue
+            self.fails += 1
+            why = _why(res, jmin)
+            if self.progress:
+                self.progress(f"  step to {self.describe(t_new)} failed ({why}, {res.iterations} its); halving dt")
+            u_n.copy(u.vector)
+            u.x.scatter_forward()
+            self.set_load(t)
+            solver.reset()
+            if not ctl.rejected():
+                self._end(False, f"no convergence: the step from {self.describe(t)} to {self.describe(t_new)} "
+                                 f"failed ({why}) with dt below dt_min={ctl.dt_min:g}; last converged "
+                                 f"{self.describe(t)}", t)
+                return
+        self._end(True, "completed", t)
+
+    def _slack_continuation(self, res: Any, u_n: Any) -> Any:
+        """Retry the first step as a continuation in the slack threads' stiffness (see ``ramp``)."""
+        solver, u = self.solver, self.solver.u
+        its = res.iterations
+        u_n.copy(u.vector)
+        u.x.scatter_forward()
+        solver.reset()
+        for value in SLACK_CONTINUATION:  # ends at 0: the recorded state is tension-only
+            self.slack.value = value
+            res = solver.solve()
+            its += res.iterations
+            if not res.converged:
+                break
+        self.slack.value = 0.0
+        return dataclasses.replace(res, iterations=its)
+
+
+class ArcLengthSteps(_Path):
+    """Arc-length continuation from lam = 0 to lam_end (see ``arc_length``)."""
+
+    def __init__(self, solver: ArcLengthNewton, lam_end: float, control: StepController,
+                 on_converged: Callable[[float], dict[str, float]] = lambda t: {},
+                 progress: Callable[[str], None] | None = None, min_jacobian: Callable[[], float] | None = None,
+                 describe: Callable[[float], str] = lambda t: f"t={t:.6g}", max_steps: int = 2000) -> None:
+        super().__init__(control, on_converged, progress, min_jacobian, describe)
+        self.solver, self.lam_end, self.max_steps = solver, lam_end, max_steps
+
+    def __iter__(self) -> Iterator[StepRecord]:
+        solver, u, ctl, lam_end, describe = self.solver, self.solver.u, self.control, self.lam_end, self.describe
+        S = lam_end * math.sqrt(2.0 * solver.start())
+        if not (math.isfinite(S) and S > 0.0):
+            self._end(False, "arc length: the reference tangent has no load response (f = 0)", 0.0)
+            return
+        comm = u.function_space.mesh.comm
+        while len(self.steps) < self.max_steps:
+            if self._interrupted(comm, solver.lam_n):
+                return
+            t0 = time.perf_counter()
+            lam_from = solver.lam_n
+            solver.predict(ctl.dt * S)
+            landing = solver.lam > lam_end
+            if landing:  # the last step: load control onto lam_end, from the tangent's interpolation
+                w = (lam_end - lam_from) / solver.dlam_p
+                solver.u_n.copy(u.vector)
+                u.vector.axpy(w, solver.du_p)
+                u.x.scatter_forward()
+                solver.lam = lam_end
+                solver.set_load(lam_end)
+                res = NewtonSolver.solve(solver)
+            else:
+                res = solver.solve()
+            self.total_its += res.iterations
+            jmin = self._jmin(res)
+            if res.converged and jmin > 0.0:
+                solver.accept()
+                _converged(self.steps, solver.lam, solver.lam - lam_from, res, t0, jmin, self.on_converged,
+                           self.progress, describe, f"ds={ctl.dt:.3g}")
+                if landing:
+                    self._end(True, "completed", solver.lam)
+                    yield self.steps[-1]
+                    return
+                ctl.accepted(res.iterations)
+                yield self.steps[-1]
+                if solver.lam < 0.0:
+                    self._end(False, f"arc length: the path returned below zero load ({describe(solver.lam)})",
+                              solver.lam)
+                    return
+                continue
+            self.fails += 1
+            why = _why(res, jmin)
+            if self.progress:
+                self.progress(f"  arc-length step from {describe(lam_from)} failed ({why}, {res.iterations} its); "
+                              "halving ds")
+            solver.restore()
+            if not ctl.rejected():
+                self._end(False, f"no convergence: the arc-length step from {describe(lam_from)} failed ({why}) "
+                                 f"with ds below dt_min={ctl.dt_min:g} of the reference arc length; last converged "
+                                 f"{describe(lam_from)}", lam_from)
+                return
+        self._end(False, f"arc length: {self.max_steps} steps without reaching the end load; last converged "
+                         f"{describe(solver.lam_n)}", solver.lam_n)
+
+
+def drive(path: LoadSteps | ArcLengthSteps, should_stop: Callable[[dict[str, float]], str | None],
+          t_of: Callable[[], float]) -> RampResult:
+    """Run a strategy to its end, or to the first converged step where ``should_stop`` names a
+    reason (``t_of()`` is then the load reached)."""
+    for rec in path:
+        if path.done:
+            continue
+        reason = should_stop(rec.values)
+        if reason:
+            return path.stop(reason, t_of())
+    assert path.result is not None
+    return path.result
+
+
 def ramp(
     solver: NewtonSolver,
     set_load: Callable[[float], None],
@@ -111,7 +337,7 @@ def ramp(
     describe: Callable[[float], str] = lambda t: f"t={t:.6g}",
     predictor: str = "secant",
 ) -> RampResult:
-    """Advance the load parameter from t_start to t_end (see module docstring).
+    """Advance the load parameter from t_start to t_end by ``LoadSteps`` (module docstring).
 
     ``breakpoints`` are load parameters the ramp lands on exactly (kinks of a load path).
     The Newton initial guess (``predictor``): "secant", the linear extrapolation of the last two
@@ -126,79 +352,9 @@ def ramp(
     tension-only solution is recorded.  ``describe(t)`` says what t is in the scene's units
     (a pressure, a time) for progress lines and messages.
     """
-    u = solver.u
-    u_n = u.vector.copy()
-    u_nm1 = u.vector.copy()
-    t, t_prev, dt = t_start, None, dt_initial
-    span = t_end - t_start
-    steps: list[StepRecord] = []
-    fails = 0
-    total_its = 0
-    stops = sorted(b for b in breakpoints if t_start < b < t_end)
-    comm = u.function_space.mesh.comm
-    while t < t_end - 1e-12 * span:
-        signum = comm.allreduce(INTERRUPT["signal"], op=MPI.MAX)
-        if signum:
-            msg = f"interrupted by signal {signum} after {len(steps)} converged steps; last converged {describe(t)}"
-            return RampResult(steps, False, False, msg, t, fails, total_its)
-        t_new = next_time(t, dt, span, t_end, stops)
-        t0 = time.perf_counter()
-        set_load(t_new)
-        predicted = predictor == "tangent" and bool(steps) and solver.tangent_predict()
-        if not predicted and t_prev is not None and predictor != "none":
-            # Secant predictor u_n + (dt/dt_prev)(u_n - u_{n-1}).
-            w = (t_new - t) / (t - t_prev)
-            u_n.copy(u.vector)
-            u.vector.axpy(w, u_n - u_nm1)
-            u.x.scatter_forward()
-            if not math.isfinite(solver.residual_norm()):
-                u_n.copy(u.vector)
-                u.x.scatter_forward()
-        res = solver.solve()
-        if slack is not None and not steps and not res.converged:
-            # Retry the first step as a continuation in the slack threads' stiffness.
-            its = res.iterations
-            u_n.copy(u.vector)
-            u.x.scatter_forward()
-            solver.reset()
-            for value in SLACK_CONTINUATION:  # ends at 0: the recorded state is tension-only
-                slack.value = value
-                res = solver.solve()
-                its += res.iterations
-                if not res.converged:
-                    break
-            slack.value = 0.0
-            res = dataclasses.replace(res, iterations=its)
-        total_its += res.iterations
-        jmin = (min_jacobian() if min_jacobian else 1.0) if res.converged else -math.inf
-        if res.converged and jmin > 0.0:
-            values = _converged(steps, t_new, t_new - t, res, t0, jmin, on_converged, progress, describe,
-                                f"dt={t_new - t:.3g}")
-            u_n.copy(u_nm1)
-            u.vector.copy(u_n)
-            # The load path has a kink at a breakpoint: do not extrapolate across it.
-            landed = snap_to_breakpoint(t_new, stops, span)
-            t_prev, t = (None if landed in stops else t), landed
-            if res.iterations <= easy_iterations:
-                dt = min(dt * 1.5, dt_max)
-            reason = should_stop(values)
-            if reason:
-                return RampResult(steps, True, True, reason, t, fails, total_its)
-            continue
-        fails += 1
-        why = _why(res, jmin)
-        if progress:
-            progress(f"  step to {describe(t_new)} failed ({why}, {res.iterations} its); halving dt")
-        u_n.copy(u.vector)
-        u.x.scatter_forward()
-        set_load(t)
-        solver.reset()
-        dt *= 0.5
-        if dt < dt_min:
-            msg = (f"no convergence: the step from {describe(t)} to {describe(t_new)} failed ({why}) with dt "
-                   f"below dt_min={dt_min:g}; last converged {describe(t)}")
-            return RampResult(steps, False, False, msg, t, fails, total_its)
-    return RampResult(steps, True, False, "completed", t, fails, total_its)
+    path = LoadSteps(solver, set_load, t_start, t_end, StepController(dt_initial, dt_min, dt_max, easy_iterations),
+                     on_converged, progress, min_jacobian, breakpoints, slack, describe, predictor)
+    return drive(path, should_stop, lambda: path.t)
 
 
 def arc_length(
@@ -215,8 +371,8 @@ def arc_length(
     describe: Callable[[float], str] = lambda t: f"t={t:.6g}",
     max_steps: int = 2000,
 ) -> RampResult:
-    """Follow the path by arc length (``fem.bordered.ArcLengthNewton``) from lam = 0 until lam
-    reaches lam_end, a stop criterion holds, or the step falls below dt_min.
+    """Follow the path by arc length (``ArcLengthSteps`` on ``fem.bordered.ArcLengthNewton``) from
+    lam = 0 until lam reaches lam_end, a stop criterion holds, or the step falls below dt_min.
 
     The step is an arc length ds = dt S, S = lam_end sqrt(2) |du_t| the length of the path if it
     were linear with the reference tangent du_t, so the fidelity's dt keeps its meaning (the
@@ -225,62 +381,6 @@ def arc_length(
     replaced by a load-controlled Newton solve at lam_end from the tangent's interpolation, so
     the path ends exactly on its end load.  The records' t is lam, the load parameter reached.
     """
-    u = solver.u
-    S = lam_end * math.sqrt(2.0 * solver.start())
-    if not (math.isfinite(S) and S > 0.0):
-        return RampResult([], False, False, "arc length: the reference tangent has no load response (f = 0)",
-                          0.0, 0, 0)
-    dt = dt_initial
-    steps: list[StepRecord] = []
-    fails = total_its = 0
-    comm = u.function_space.mesh.comm
-    while len(steps) < max_steps:
-        signum = comm.allreduce(INTERRUPT["signal"], op=MPI.MAX)
-        if signum:
-            msg = (f"interrupted by signal {signum} after {len(steps)} converged steps; last converged "
-                   f"{describe(solver.lam_n)}")
-            return RampResult(steps, False, False, msg, solver.lam_n, fails, total_its)
-        t0 = time.perf_counter()
-        lam_from = solver.lam_n
-        solver.predict(dt * S)
-        landing = solver.lam > lam_end
-        if landing:  # the last step: load control onto lam_end, from the tangent's interpolation
-            w = (lam_end - lam_from) / solver.dlam_p
-            solver.u_n.copy(u.vector)
-            u.vector.axpy(w, solver.du_p)
-            u.x.scatter_forward()
-            solver.lam = lam_end
-            solver.set_load(lam_end)
-            res = NewtonSolver.solve(solver)
-        else:
-            res = solver.solve()
-        total_its += res.iterations
-        jmin = (min_jacobian() if min_jacobian else 1.0) if res.converged else -math.inf
-        if res.converged and jmin > 0.0:
-            solver.accept()
-            values = _converged(steps, solver.lam, solver.lam - lam_from, res, t0, jmin, on_converged, progress,
-                                describe, f"ds={dt:.3g}")
-            if landing:
-                return RampResult(steps, True, False, "completed", solver.lam, fails, total_its)
-            if res.iterations <= easy_iterations:
-                dt = min(dt * 1.5, dt_max)
-            reason = should_stop(values)
-            if reason:
-                return RampResult(steps, True, True, reason, solver.lam, fails, total_its)
-            if solver.lam < 0.0:
-                return RampResult(steps, False, False, f"arc length: the path returned below zero load "
-                                  f"({describe(solver.lam)})", solver.lam, fails, total_its)
-            continue
-        fails += 1
-        why = _why(res, jmin)
-        if progress:
-            progress(f"  arc-length step from {describe(lam_from)} failed ({why}, {res.iterations} its); "
-                     "halving ds")
-        solver.restore()
-        dt *= 0.5
-        if dt < dt_min:
-            msg = (f"no convergence: the arc-length step from {describe(lam_from)} failed ({why}) with ds below "
-                   f"dt_min={dt_min:g} of the reference arc length; last converged {describe(lam_from)}")
-            return RampResult(steps, False, False, msg, lam_from, fails, total_its)
-    return RampResult(steps, False, False, f"arc length: {max_steps} steps without reaching the end load; last "
-                      f"converged {describe(solver.lam_n)}", solver.lam_n, fails, total_its)
+    path = ArcLengthSteps(solver, lam_end, StepController(dt_initial, dt_min, dt_max, easy_iterations),
+                          on_converged, progress, min_jacobian, describe, max_steps)
+    return drive(path, should_stop, lambda: solver.lam)

@@ -195,8 +195,8 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         fail("scene.solver.max_it", f"{solver.max_it} must be at least 1")
     if not 1 <= solver.easy_iterations <= solver.max_it:
         fail("scene.solver.easy_iterations", f"{solver.easy_iterations} must be in [1, max_it = {solver.max_it}]")
-    if solver.continuation not in ("load", "arc_length"):
-        fail("scene.solver.continuation", f"'{solver.continuation}' must be 'load' or 'arc_length'")
+    if solver.continuation not in ("load", "arc_length", "volume"):
+        fail("scene.solver.continuation", f"'{solver.continuation}' must be 'load', 'arc_length' or 'volume'")
     if not 0 <= solver.stability_eigenvalues <= 20:
         fail("scene.solver.stability_eigenvalues", f"{solver.stability_eigenvalues} must be in 0..20")
     if solver.stability_antisymmetric_bc:
@@ -236,9 +236,16 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         bound = st.above if st.above is not None else st.below
         if not math.isfinite(bound):
             fail(f"scene.stop[{i}].{'above' if st.above is not None else 'below'}", f"{bound} is not a finite number")
-    if solver.continuation == "arc_length" and any(p.control != "pressure" for p in pressures):
+    volume = [i for i, p in enumerate(pressures) if p.control == "volume"]
+    if solver.continuation == "arc_length" and volume:
         fail("scene.solver.continuation", "'arc_length' follows a prescribed pressure path; a volume-controlled "
-                                          "cavity already passes pressure limit points (keep 'load')")
+                                          "cavity already passes pressure limit points (set 'volume')")
+    if solver.continuation == "load" and volume:
+        fail("scene.solver.continuation", f"scene.pressure[{volume[0]}] is volume-controlled: its path is "
+                                          "followed by continuation = 'volume'")
+    if solver.continuation == "volume" and not volume:
+        fail("scene.solver.continuation", "'volume' needs a [[pressure]] with control = 'volume' (the cavity "
+                                          "whose added volume is prescribed)")
     contact = build_table("scene.contact", ContactSpec, data["contact"]) if "contact" in data else None
     if not pressures and gravity is None:
         fail("scene.pressure", "the scene has no load (give a [[pressure]] or [gravity])")

@@ -214,10 +214,12 @@ class SolverSpec:
     # modes antisymmetric about it, which the symmetric half model cannot show (its fixed
     # component freed, the other two fixed on the plane): sideways buckling at half-model cost.
     stability_antisymmetric_bc: str = ""
-    # How the path is followed: "load" steps the load parameter t (fem.stepping.ramp);
-    # "arc_length" steps the arc length in (u, t) and solves for t (fem.stepping.arc_length,
-    # fem.bordered.ArcLengthNewton), which passes limit points of the load.  A volume-controlled
-    # cavity is its own bordered strategy and keeps "load".
+    # How the path is followed (fem.stepping): "load" steps the load parameter t, Newton at each
+    # prescribed load (LoadSteps); "arc_length" steps the arc length in (u, t) and solves for t
+    # (ArcLengthSteps, fem.bordered.ArcLengthNewton), which passes limit points of the load;
+    # "volume" steps the prescribed added volume of the scene's volume-controlled cavity and
+    # solves for its pressure (fem.bordered.VolumeControlledNewton), which passes pressure
+    # maxima.  A scene with a [[pressure]] of control = "volume" takes "volume", and only it.
     continuation: str = "load"
     petsc: dict[str, Any] = field(default_factory=dict)
 

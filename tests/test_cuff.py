@@ -175,6 +175,7 @@ def test_volume_control_gives_back_the_pressure(tmp_path):
         _tube_cavity(d)
         d["pressure"] = [{"surfaces": ["inner"], "unit": "kPa", "control": "volume", "volume_scale": 4.0,
                           "volume_axes": "xy", "added_volume_mL": [[0.0, 0.0], [1.0, (V_end - V0) / 1e3]]}]
+        d.setdefault("solver", {})["continuation"] = "volume"
 
     s = run(variant("tube_neohooke", vc), tmp_path, "vc")
     assert s.status == "completed", s.message

@@ -183,7 +183,13 @@ SOLVER = {
                        "scene.solver.easy_iterations"),
     "bad_linear": (tube(lambda t: t + '\n[solver]\nlinear = "cholmod"\n'), [], "scene.solver.linear"),
     "unknown_continuation": (tube(lambda t: t + '\n[solver]\ncontinuation = "spline"\n'), [],
-                             "scene.solver.continuation: 'spline' must be 'load' or 'arc_length'"),
+                             "scene.solver.continuation: 'spline' must be 'load', 'arc_length' or 'volume'"),
+    "volume_without_cavity": (tube(lambda t: t + '\n[solver]\ncontinuation = "volume"\n'), [],
+                              "scene.solver.continuation: 'volume' needs a [[pressure]] with control = 'volume'"),
+    "volume_cavity_by_load": (tube(lambda t: t.replace(
+        "path = [[0.0, 0.0], [1.0, 45.0]]", 'control = "volume"\nadded_volume_mL = [[0.0, 0.0], [1.0, 2.0]]')),
+                              [], "scene.solver.continuation: scene.pressure[0] is volume-controlled: its path is "
+                                  "followed by continuation = 'volume'"),
     "too_many_eigenvalues": (tube(lambda t: t + "\n[solver]\nstability_eigenvalues = 50\n"), [],
                              "scene.solver.stability_eigenvalues: 50 must be in 0..20"),
     "antisymmetric_without_eigenvalues": (tube(lambda t: t + '\n[solver]\nstability_antisymmetric_bc = "sym"\n'), [],

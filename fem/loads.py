@@ -1,0 +1,201 @@
+"""The loads of a scene, one object per term of the residual.
+
+The residual is the internal virtual work plus one term per load,
+
+    R(u; v, t) = dPi_int(u; v) + sum_k R_k(u; v, t),
+
+and every load k says two things about its term:
+
+* ``set_load(t)``: its parameter at the load path's t (a pressure, a target volume, a
+  gravity factor);
+* ``load_vector``: the UFL form of dR_k/dt at the current state, or None when its term does not
+  depend on t.  Every term here is linear in its parameter s_k(t), so dR_k/dt = s_k'(t) dR_k/ds_k,
+  with s_k' the slope of its path ahead of t (the derivative from the right at a kink, where
+  a forward difference would land).
+
+``LoadSet`` sums them.  A bordered solve (``fem.bordered``) takes ``LoadSet.load_vector`` as the
+right-hand side of its load parameter: arc length follows t, whichever loads it drives (a
+pressure path, a gravity ramp), and a volume-controlled cavity takes its own pressure's dR/dp.
+Units: mm, N, MPa; t is the path's own parameter (a load parameter or the cycle's time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import ufl
+from dolfinx import fem
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from scenes import PRESSURE_UNITS_TO_MPA
+
+
+def deformed_area_normal(F, N):
+    """Nanson's formula: n da = J F^-T N dA, the deformed area-weighted normal."""
+    return ufl.det(F) * ufl.inv(F).T * N
+
+
+def follower_pressure(p, F, N, v, ds):
+    """Virtual work of a pressure p that follows the deformed surface: p J F^-T N . v."""
+    return p * ufl.dot(deformed_area_normal(F, N), v) * ds
+
+
+def cavity_volume_form(u, F, N, ds, axes: tuple[int, ...] = (0, 1, 2)):
+    """Enclosed volume of the cavity a wall surface bounds (divergence theorem on the cavity):
+    V = (1/d) int x . n_c da, with n_c = -n the cavity's outward normal, x = X + u and
+    n da = J F^-T N dA.  Symmetry planes through the origin contribute x . n = 0, so a cut
+    cavity needs no closing faces; d = len(axes) components of x are summed."""
+    x = ufl.SpatialCoordinate(u.function_space.mesh) + u
+    n = deformed_area_normal(F, N)
+    return -sum(x[i] * n[i] for i in axes) / len(axes) * ds
+
+
+def path_slope(pts: tuple[tuple[float, float], ...], t: float) -> float:
+    """d/dt of the piecewise-linear [[t, value], ...] from the right of t (0 outside the path;
+    at a breakpoint, the segment that starts there)."""
+    for (t0, v0), (t1, v1) in zip(pts, pts[1:]):
+        if t0 <= t < t1:
+            return (v1 - v0) / (t1 - t0)
+    return 0.0
+
+
+class Load(Protocol):
+    """One term of the residual driven by the path parameter t."""
+
+    name: str
+
+    def set_load(self, t: float) -> None: ...
+
+    @property
+    def load_vector(self) -> Any: ...  # the UFL form of dR/dt, or None
+
+
+@dataclass
+class FollowerPressure:
+    """Air pressure p(t) on the walls of a cavity, following the deformed surface:
+    R_p = p J F^-T N . v dA, so dR_p/dt = p'(t) J F^-T N . v dA.  ``p`` and ``rate`` (MPa, MPa per
+    unit t) are the Constants its two forms read."""
+
+    name: str
+    spec: Any  # scenes.PressureSpec with control = "pressure"
+    p: fem.Constant
+    rate: fem.Constant
+    residual: ufl.Form
+    load_vector: ufl.Form
+
+    @classmethod
+    def on(cls, mesh, name: str, spec: Any, p: fem.Constant, F, N, v, walls) -> FollowerPressure:
+        rate = fem.Constant(mesh, PETSc.ScalarType(0.0))
+        return cls(name, spec, p, rate, follower_pressure(p, F, N, v, walls), follower_pressure(rate, F, N, v, walls))
+
+    def set_load(self, t: float) -> None:
+        self.p.value = self.spec.value_MPa(t)
+        self.rate.value = path_slope(self.spec.path, t) * PRESSURE_UNITS_TO_MPA[self.spec.unit]
+
+
+@dataclass
+class VolumeControl:
+    """The volume-controlled cavity: its pressure p (MPa, a global unknown, held in a Constant
+    that the residual already uses), the load vector dR/dp, the volume and its derivative.
+    As a load, ``set_load(t)`` sets the target volume; its residual term p J F^-T N . v does
+    not depend on t at fixed p (t enters through the constraint V(u) = V*(t)), so its
+    ``load_vector`` is None."""
+
+    p: fem.Constant
+    spec: Any
+    dR_dp: Any  # the compiled unit-pressure follower load
+    volume: Any
+    dvolume: Any
+    V0_mm3: float = 0.0  # model cavity at u = 0
+    target_mm3: float = 0.0
+    name: str = "cavity"
+    load_vector: None = None
+
+    def set_target(self, t: float) -> None:
+        self.target_mm3 = self.V0_mm3 + self.spec.added_volume_mm3(t) / self.spec.volume_scale
+
+    set_load = set_target
+
+    def measure_reference(self, comm: MPI.Comm) -> None:
+        """V0 = the cavity of the reference geometry (again after an imperfection moved it), target t = 0."""
+        self.V0_mm3 = comm.allreduce(fem.assemble_scalar(self.volume), op=MPI.SUM)
+        self.set_target(0.0)
+
+
+@dataclass
+class Gravity:
+    """The body force rho g of every region with a density, times a factor s(t):
+    R_g = -s(t) rho g . v dX.  The factor is 1 at every t when the scene has air pressure too
+    (the device hangs in its own weight from the start); when gravity is the scene's only load,
+    it ramps, s = t / t_end, so the steps and the arc length have a load to follow."""
+
+    factor: fem.Constant
+    rate: fem.Constant
+    residual: ufl.Form
+    ramp_vector: ufl.Form  # -s'(t) rho g . v dX
+    t_end: float
+    ramped: bool
+    name: str = "gravity"
+
+    @classmethod
+    def on(cls, mesh, body: list[tuple[Any, ufl.Measure]], v, t_end: float, ramped: bool) -> Gravity:
+        """``body``: (b = rho g in N/mm^3, the region's measure) per region with a density."""
+        factor = fem.Constant(mesh, PETSc.ScalarType(0.0 if ramped else 1.0))  # its value at t = 0
+        rate = fem.Constant(mesh, PETSc.ScalarType(1.0 / t_end if ramped else 0.0))
+
+        def weight(s):
+            terms = [-s * ufl.dot(b, v) * dx for b, dx in body]
+            return sum(terms[1:], terms[0])
+
+        return cls(factor, rate, weight(factor), weight(rate), t_end, ramped)
+
+    def set_load(self, t: float) -> None:
+        if self.ramped:
+            self.factor.value = min(max(t / self.t_end, 0.0), 1.0)
+            self.rate.value = 1.0 / self.t_end if 0.0 <= t < self.t_end else 0.0
+        else:
+            self.factor.value, self.rate.value = 1.0, 0.0
+
+    @property
+    def load_vector(self) -> ufl.Form | None:
+        return self.ramp_vector if self.ramped else None
+
+
+@dataclass
+class Contact:
+    """Penalty contact with a rigid plane x_axis = plane: penetration g = x_axis - plane.
+    The plane does not move with t, so as a load it has no parameter: ``set_load`` does nothing
+    and its ``load_vector`` is None (a moving plate would make the plane's position its s(t))."""
+
+    spec: Any
+    axis: int
+    plane: float
+    penetration: Any
+    pressure: Any  # k <g>_+, the penalty traction per reference area (MPa)
+    ds: ufl.Measure
+    deformed_area: Any  # |J F^-T N|, da / dA
+    name: str = "contact"
+    load_vector: None = None
+
+    def set_load(self, t: float) -> None:
+        pass
+
+
+@dataclass
+class LoadSet:
+    """Every load of a scene: t is set on all of them; their load vectors sum."""
+
+    loads: list[Any] = field(default_factory=list)
+
+    def set_load(self, t: float) -> None:
+        for load in self.loads:
+            load.set_load(t)
+
+    @property
+    def load_vector(self) -> ufl.Form | None:
+        """d R / d t at the current state, the sum of the t-dependent loads' terms (None if no
+        load depends on t)."""
+        terms = [f for f in (load.load_vector for load in self.loads) if f is not None]
+        return sum(terms[1:], terms[0]) if terms else None
