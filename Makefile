@@ -89,9 +89,11 @@ design: setup
 buckling: setup
 	$(PYTHON) -m studies.buckling --workers $(NP)
 
-# What kappa/mu (1e2, 1e3, 1e4) does to P2: the tube against its radial solution, p180: results/locking/.
+# What kappa/mu (1e2, 1e3, 1e4) does to P2 and to the mixed P2/P1: the tube against its radial
+# solution, the actuator's p180: results/locking/ and results/locking_mixed/ (about 20 min).
 locking: setup
 	$(PYTHON) -m studies.sweep studies/specs/locking.toml --workers $(NP)
+	$(PYTHON) -m studies.sweep studies/specs/locking_mixed.toml --workers $(NP)
 
 # The linear solvers against problem size and ranks (MUMPS and GAMG; tube, actuator, cuff chamber),
 # the crossover, memory per DOF and the projections to a converged cuff and a 1e7-DOF actuator:

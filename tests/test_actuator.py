@@ -138,7 +138,10 @@ def test_helix_lead_tilts_the_hoop_by_the_pitch_angle():
         helix_angle_deg("x", 0.4, geo)
 
 
-def coarse(name, p_kPa, mesh_size_mm=4.0, **edits):
+def coarse(name, p_kPa, mesh_size_mm=4.0, edit=None, **edits):
+    """The scene ``name`` to p_kPa at 4 mm in large steps (an ``edit(d)`` of its data too)."""
+    extra = edit
+
     def edit(d):
         d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, p_kPa]]
         d["fidelity"]["fast"].update(mesh_size_mm=mesh_size_mm, dt_initial=0.25, dt_max=0.5)
@@ -147,6 +150,8 @@ def coarse(name, p_kPa, mesh_size_mm=4.0, **edits):
             d["geometry"][k] = v
         if not d["geometry"].get("half", True):  # the full model has no symmetry plane
             d["bc"] = [b for b in d["bc"] if b.get("name") != "symmetry"]
+        if extra is not None:
+            extra(d)
     return variant(f"bending/{name}", edit=edit)
 
 
@@ -204,3 +209,31 @@ def test_free_bending_one_and_two_ranks_agree(tmp_path):
         assert proc.returncode == 0, proc.stderr
         out[ranks] = json.loads((tmp_path / f"np{ranks}" / "history.json").read_text())["steps"][-1]
     assert out[1]["tip_angle_deg"] == pytest.approx(out[2]["tip_angle_deg"], rel=1e-6)
+
+
+def _threads(E_MPa: float, toe_I4: float):
+    def edit(d):
+        d["materials"]["fiber"]["fibers"] = [
+            {"E_MPa": E_MPa, "direction": "square_hoop_x", "lead_mm": lead, "toe_I4": toe_I4} for lead in (0.4, -0.4)]
+        d["solver"]["max_it"] = 25
+    return edit
+
+
+@pytest.mark.slow
+def test_newton_converges_at_a_1e5_stiffness_contrast(tmp_path):
+    """Cotton threads of 2 GPa in EcoFlex 00-30 (mu0 = 20 kPa): a stiffness contrast of 1e5.  With
+    the sharp tension-only law the first step does not converge (measured on the 60 mm fast
+    scene: 0.02 kPa, max_it 25, the residual in the fiber layer, slack continuation included);
+    with a toe (toe_I4 = 0.01: the threads straighten over 0.5 % strain) Newton converges to
+    20 kPa.  The threads are then nearly inextensible, as the shipped 37 MPa (1850 mu0) surrogate
+    already is: the tip angle agrees with that surrogate's (same toe) within 3 %.  Measured:
+    82.83 against 83.93 deg (-1.31 %), at twice the cost (577 Newton iterations in 61 steps
+    against 288 in 30)."""
+    stiff = run(coarse("8-10-16_ecoflex_0030_free", 20.0, edit=_threads(2000.0, 0.01)), tmp_path, "stiff")
+    soft = run(coarse("8-10-16_ecoflex_0030_free", 20.0, edit=_threads(37.0, 0.01)), tmp_path, "soft")
+    assert stiff.status == soft.status == "completed", (stiff.message, soft.message)
+    a, b = stiff.steps[-1]["tip_angle_deg"], soft.steps[-1]["tip_angle_deg"]
+    its = [r["newton_iterations"] for r in stiff.steps]
+    print(f"2 GPa {a:.4f} deg, 37 MPa {b:.4f} deg ({a / b - 1:+.2%}); Newton {sum(its)} in {len(its)} steps, "
+          f"37 MPa {sum(r['newton_iterations'] for r in soft.steps)} in {len(soft.steps)}")
+    assert a > 20.0 and a == pytest.approx(b, rel=0.03)
