@@ -148,7 +148,7 @@ def run_scene(
             for column, bcs in sets.items():
                 monitors[column] = StabilityMonitor(solver.dR, solver.R, mech.u, bcs,
                                                     scene.solver.stability_eigenvalues,
-                                                    dR_dp=vc.dR_dp if vc is not None else mech.load_vector,
+                                                    load_vector=vc.dR_dp if vc is not None else mech.load_vector,
                                                     antisymmetric=column == ANTISYMMETRIC_EIGENVALUE_COLUMN)
         t_setup = time.perf_counter()
 

@@ -84,7 +84,7 @@ class StabilityMonitor:
     # eigenvalues are then those of the displacement block, the pressure-controlled tangent,
     # whose zero is the pressure's extremum along the volume path), else the loads' dR/dt
     # (Mechanics.load_vector); None when no load depends on t
-    dR_dp: Any = None
+    load_vector: Any = None
     # the bcs are those of the modes antisymmetric about a mirror plane (Mechanics.antisymmetric_bcs)
     antisymmetric: bool = False
     history: list[tuple[float, float]] = field(default_factory=list)  # (t, lowest eigenvalue)
@@ -103,7 +103,7 @@ class StabilityMonitor:
         self.M.assemble()
         self._prev = self.K.createVecRight()
         self._f = fpetsc.create_vector(self.R)
-        self._dR_dp = fem.form(self.dR_dp) if self.dR_dp is not None else None
+        self._load = fem.form(self.load_vector) if self.load_vector is not None else None
         self._mode = fem.Function(V)
         self._mean = [fem.form(self._mode[i] * ufl.dx) for i in range(3)]
         self._size = fem.form(ufl.sqrt(ufl.inner(self._mode, self._mode)) * ufl.dx)
@@ -177,11 +177,11 @@ class StabilityMonitor:
         return sorted(found, key=lambda p: p[0])
 
     def _load_alignment(self, t: float, phi: PETSc.Vec) -> float:
-        """|phi . f| / (|phi| |f|) with f the load vector (``dR_dp``) at the step's state; nan
+        """|phi . f| / (|phi| |f|) with f the load vector at the step's state; nan
         without one."""
-        if self._dR_dp is None:
+        if self._load is None:
             return math.nan
-        assemble_free(self._f, self._dR_dp, self.bcs)
+        assemble_free(self._f, self._load, self.bcs)
         nf, nphi = self._f.norm(), phi.norm()
         return abs(phi.dot(self._f)) / (nf * nphi) if nf > 0 and nphi > 0 else math.nan
 
