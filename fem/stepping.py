@@ -142,6 +142,23 @@ class _Path:
         assert self.result is not None
         return self.result
 
+    def _retry(self, res: Any, jmin: float, said: str, step: str, size: str, restore: Callable[[], None],
+               t: float, of: str = "") -> bool:
+        """A failed step: count it, say it (``said``, e.g. "step to ..."), go back to the last
+        converged state t (``restore``) and halve the step (``size``: "dt" or "ds", a fraction
+        ``of`` what).  False, with the path ended, once it is below dt_min (``step``: the step that
+        failed, e.g. "the step from ... to ...")."""
+        self.fails += 1
+        why = _why(res, jmin)
+        if self.progress:
+            self.progress(f"  {said} failed ({why}, {res.iterations} its); halving {size}")
+        restore()
+        if self.control.rejected():
+            return True
+        self._end(False, f"no convergence: {step} failed ({why}) with {size} below dt_min={self.control.dt_min:g}"
+                         f"{of}; last converged {self.describe(t)}", t)
+        return False
+
     def _jmin(self, res: Any) -> float:
         return (self.min_jacobian() if self.min_jacobian else 1.0) if res.converged else -math.inf
 
@@ -207,18 +224,15 @@ class LoadSteps(_Path):
                 ctl.accepted(res.iterations)
                 yield self.steps[-1]  # the consumer's stop criterion applies to every step, the last too
                 continue
-            self.fails += 1
-            why = _why(res, jmin)
-            if self.progress:
-                self.progress(f"  step to {self.describe(t_new)} failed ({why}, {res.iterations} its); halving dt")
-            u_n.copy(u.vector)
-            u.x.scatter_forward()
-            self.set_load(t)
-            solver.reset()
-            if not ctl.rejected():
-                self._end(False, f"no convergence: the step from {self.describe(t)} to {self.describe(t_new)} "
-                                 f"failed ({why}) with dt below dt_min={ctl.dt_min:g}; last converged "
-                                 f"{self.describe(t)}", t)
+
+            def restore(t: float = t) -> None:
+                u_n.copy(u.vector)
+                u.x.scatter_forward()
+                self.set_load(t)
+                solver.reset()
+
+            if not self._retry(res, jmin, f"step to {self.describe(t_new)}",
+                               f"the step from {self.describe(t)} to {self.describe(t_new)}", "dt", restore, t):
                 return
         self._end(True, "completed", t)
 
@@ -290,16 +304,9 @@ class ArcLengthSteps(_Path):
                               solver.lam)
                     return
                 continue
-            self.fails += 1
-            why = _why(res, jmin)
-            if self.progress:
-                self.progress(f"  arc-length step from {describe(lam_from)} failed ({why}, {res.iterations} its); "
-                              "halving ds")
-            solver.restore()
-            if not ctl.rejected():
-                self._end(False, f"no convergence: the arc-length step from {describe(lam_from)} failed ({why}) "
-                                 f"with ds below dt_min={ctl.dt_min:g} of the reference arc length; last converged "
-                                 f"{describe(lam_from)}", lam_from)
+            if not self._retry(res, jmin, f"arc-length step from {describe(lam_from)}",
+                               f"the arc-length step from {describe(lam_from)}", "ds", solver.restore, lam_from,
+                               of=" of the reference arc length"):
                 return
         self._end(False, f"arc length: {self.max_steps} steps without reaching the end load; last converged "
                          f"{describe(solver.lam_n)}", solver.lam_n)
