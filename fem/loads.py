@@ -187,7 +187,7 @@ class Contact:
 class LoadSet:
     """Every load of a scene: t is set on all of them; their load vectors sum."""
 
-    loads: list[Any] = field(default_factory=list)
+    loads: list[Load] = field(default_factory=list)
 
     def set_load(self, t: float) -> None:
         for load in self.loads:

@@ -53,7 +53,6 @@ class Mechanics:
     R: ufl.Form
     dR: ufl.Form
     bcs: list
-    pressures: list[tuple[fem.Constant, object]]
     materials: dict[str, ResolvedMaterial]
     energy_density: dict[str, ufl.core.expr.Expr]
     dx: ufl.Measure
@@ -139,6 +138,12 @@ class Mechanics:
     def load_vector(self) -> ufl.Form | None:
         """dR/dt at the current state (the UFL form; None when no load depends on t)."""
         return self.loads.load_vector
+
+    @property
+    def pressures(self) -> list[tuple[fem.Constant, Any]]:
+        """(pressure Constant in MPa, its scenes.PressureSpec) of every [[pressure]], in scene order:
+        the prescribed ones and a volume-controlled cavity's unknown."""
+        return [(load.p, load.spec) for load in self.loads.loads if isinstance(load, (FollowerPressure, VolumeControl))]
 
     def pressure_MPa(self) -> list[float]:
         return [float(c.value) for c, _ in self.pressures]
@@ -243,13 +248,11 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         loads.loads.append(gravity)
         R = R + gravity.residual
     N = ufl.FacetNormal(mesh)
-    pressures = []
     volume_control = None
     for i, spec in enumerate(scene.pressures):
         p = fem.Constant(mesh, PETSc.ScalarType(0.0))
         ids = facet_ids(f"scene.pressure[{i}].surfaces", spec.surfaces)
         walls = sum((ds(fid) for fid in ids[1:]), ds(ids[0]))
-        pressures.append((p, spec))
         if spec.control == "volume":
             vol = cavity_volume_form(u, F, N, walls, tuple(COMPONENTS[a] for a in spec.volume_axes))
             volume_control = VolumeControl(p, spec, fem.form(follower_pressure(1.0, F, N, v, walls)),
@@ -301,7 +304,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     # what reads the displacement after a solve sees u: in the mixed formulation F of the copy
     F_out = ufl.variable(ufl.Identity(3) + ufl.grad(u)) if mixed else F
     return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F_out, R, dR, bcs,
-                     pressures, materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
+                     materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
                      volume_control, contact, slack, state, np.asarray(u_map) if mixed else None, loads=loads)
 
 

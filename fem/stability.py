@@ -176,7 +176,7 @@ class StabilityMonitor:
                                f"(reason {self.eps.getConvergedReason()})")
         return sorted(found, key=lambda p: p[0])
 
-    def _load_alignment(self, t: float, phi: PETSc.Vec) -> float:
+    def _load_alignment(self, phi: PETSc.Vec) -> float:
         """|phi . f| / (|phi| |f|) with f the load vector at the step's state; nan
         without one."""
         if self._load is None:
@@ -206,7 +206,7 @@ class StabilityMonitor:
             t_prev = self.history[-1][0]
             t_c = t_prev + (t - t_prev) * prev / (prev - value)
             near_vec, near_t = (self._prev, t_prev) if abs(prev) < abs(value) else (vec, t)
-            align = None if self.antisymmetric else self._load_alignment(near_t, near_vec)
+            align = None if self.antisymmetric else self._load_alignment(near_vec)
             kind = "bifurcation" if align is None or align < BIFURCATION_ALIGNMENT else "limit"
             self.modes[len(self.critical)] = near_vec.copy()
             self.critical.append(CriticalPoint(t_c, step, kind, align, (prev, value), self._mean_direction(near_vec)))

@@ -136,9 +136,11 @@ class _Path:
         self.done = True
         self.result = RampResult(self.steps, completed, stopped_early, message, t, self.fails, self.total_its)
 
-    def stop(self, reason: str, t: float) -> RampResult:
+    t: float  # the load parameter of the last converged state
+
+    def stop(self, reason: str) -> RampResult:
         """End the path at the last yielded step, for the consumer's stop criterion ``reason``."""
-        self._end(True, reason, t, stopped_early=True)
+        self._end(True, reason, self.t, stopped_early=True)
         assert self.result is not None
         return self.result
 
@@ -263,6 +265,10 @@ class ArcLengthSteps(_Path):
         super().__init__(control, on_converged, progress, min_jacobian, describe)
         self.solver, self.lam_end, self.max_steps = solver, lam_end, max_steps
 
+    @property
+    def t(self) -> float:
+        return self.solver.lam
+
     def __iter__(self) -> Iterator[StepRecord]:
         solver, u, ctl, lam_end, describe = self.solver, self.solver.u, self.control, self.lam_end, self.describe
         S = lam_end * math.sqrt(2.0 * solver.start())
@@ -312,16 +318,15 @@ class ArcLengthSteps(_Path):
                          f"{describe(solver.lam_n)}", solver.lam_n)
 
 
-def drive(path: LoadSteps | ArcLengthSteps, should_stop: Callable[[dict[str, float]], str | None],
-          t_of: Callable[[], float]) -> RampResult:
+def drive(path: LoadSteps | ArcLengthSteps, should_stop: Callable[[dict[str, float]], str | None]) -> RampResult:
     """Run a strategy to its end, or to the first converged step where ``should_stop`` names a
-    reason (``t_of()`` is then the load reached)."""
+    reason."""
     for rec in path:
         if path.done:
             continue
         reason = should_stop(rec.values)
         if reason:
-            return path.stop(reason, t_of())
+            return path.stop(reason)
     assert path.result is not None
     return path.result
 
@@ -361,7 +366,7 @@ def ramp(
     """
     path = LoadSteps(solver, set_load, t_start, t_end, StepController(dt_initial, dt_min, dt_max, easy_iterations),
                      on_converged, progress, min_jacobian, breakpoints, slack, describe, predictor)
-    return drive(path, should_stop, lambda: path.t)
+    return drive(path, should_stop)
 
 
 def arc_length(
@@ -390,4 +395,4 @@ def arc_length(
     """
     path = ArcLengthSteps(solver, lam_end, StepController(dt_initial, dt_min, dt_max, easy_iterations),
                           on_converged, progress, min_jacobian, describe, max_steps)
-    return drive(path, should_stop, lambda: solver.lam)
+    return drive(path, should_stop)
