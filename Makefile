@@ -90,7 +90,7 @@ buckling: setup
 	$(PYTHON) -m studies.buckling --workers $(NP)
 
 # What kappa/mu (1e2, 1e3, 1e4) does to P2 and to the mixed P2/P1: the tube against its radial
-# solution, the actuator's p180: results/locking/ and results/locking_mixed/ (about 20 min).
+# solution, the actuator's p180: results/locking/ and results/locking_mixed/ (about 26 min).
 locking: setup
 	$(PYTHON) -m studies.sweep studies/specs/locking.toml --workers $(NP)
 	$(PYTHON) -m studies.sweep studies/specs/locking_mixed.toml --workers $(NP)
