@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+import dolfinx.fem.petsc  # noqa: F401  (fem.petsc)
 import ufl
 from dolfinx import fem
 from mpi4py import MPI
@@ -181,6 +182,98 @@ class Contact:
 
     def set_load(self, t: float) -> None:
         pass
+
+
+@dataclass
+class ViscousStabilization:
+    """Adaptive viscous regularization of load stepping: a Kelvin-Voigt viscosity eta beside the
+    elastic energy, as in the viscous regularization of softening materials (Needleman 1988) and
+    the kind of Abaqus's *STATIC, STABILIZE.  Each step from the converged state u_n over dt adds
+    the incremental dissipation potential
+
+        D(u) = eta / (2 dt) int |E(u) - E(u_n)|^2 dX,    E = (F^T F - I) / 2,
+
+    whose variation R_v = (eta / dt) int (E - E_n) : sym(F^T grad v) dX joins the residual: the
+    viscous stress eta dE/dt of a Kelvin-Voigt solid.  It is objective (a rigid rotation does not
+    change E), and it stiffens the tangent by (eta / dt) on every strain mode: a material that
+    loses stability (a tangent modulus -|E_t| on strains of any wavelength) has a positive
+    definite incremental problem once eta / dt > |E_t|, so Newton converges and the path moves
+    through the unstable band as the viscous solid would.  eta is 0 until a step fails; each
+    failure sets it to max(2 eta, eta0) and the step halves (eta / dt quadruples); each converged
+    step halves it, to 0 below eta0 / 1000.  A state with eta = 0 is an equilibrium.
+
+    Reported per converged step (``measure``): eta, the viscous force as a fraction of the applied
+    load (Euclidean norms of the assembled vectors, Dirichlet rows zeroed), and the energy the
+    viscosity has dissipated, the sum over steps of (eta / dt) int |E - E_n|^2 dX, in mJ (N mm)."""
+
+    eta0: float  # MPa s (s: the path's time unit)
+    eta_over_dt: fem.Constant  # MPa
+    u_prev: fem.Function
+    residual: ufl.Form
+    force: Any  # the compiled residual
+    applied: Any  # the compiled sum of the applied loads' terms
+    work: Any  # the compiled (eta / dt) int |E - E_n|^2 dX
+    eta: float = 0.0
+    dt: float = 0.0  # the step under way
+    dissipated_mJ: float = 0.0
+    name: str = "stabilization"
+    load_vector: None = None
+
+    @classmethod
+    def on(cls, eta0: float, u, v, dx: ufl.Measure, applied: ufl.Form) -> ViscousStabilization:
+        mesh = u.function_space.mesh
+        eta_over_dt = fem.Constant(mesh, PETSc.ScalarType(0.0))
+        u_prev = fem.Function(u.function_space, name="stabilization_reference")
+
+        def green(w):
+            F = ufl.Identity(3) + ufl.grad(w)
+            return 0.5 * (F.T * F - ufl.Identity(3))
+
+        dE = green(u) - green(u_prev)
+        residual = ufl.derivative(0.5 * eta_over_dt * ufl.inner(dE, dE) * dx, u, v)
+        work = eta_over_dt * ufl.inner(dE, dE) * dx
+        return cls(eta0, eta_over_dt, u_prev, residual, fem.form(residual), fem.form(applied), fem.form(work))
+
+    def set_load(self, t: float) -> None:
+        pass
+
+    def begin_step(self, u_n: PETSc.Vec, dt: float) -> None:
+        """The step from the converged state u_n over dt (> 0) of the path's time."""
+        u_n.copy(self.u_prev.vector)
+        self.u_prev.x.scatter_forward()
+        self.dt = dt
+        self.restore_rate()
+
+    def restore_rate(self) -> None:
+        """eta / dt of the step under way (after a solve without the viscosity)."""
+        self.eta_over_dt.value = self.eta / self.dt if self.dt > 0.0 else 0.0
+
+    def stiffen(self) -> None:
+        """After a failed step: switch the viscosity on, or double it."""
+        self.eta = max(2.0 * self.eta, self.eta0)
+
+    def relax(self) -> None:
+        """After a converged step: halve the viscosity, and end it below eta0 / 1000."""
+        self.eta = 0.5 * self.eta if self.eta > 1e-3 * self.eta0 else 0.0
+
+    def measure(self, bcs: list) -> dict[str, float]:
+        """The converged step's figures (call before ``relax``, while u_prev is still u_n)."""
+        comm = self.u_prev.function_space.mesh.comm
+        self.dissipated_mJ += comm.allreduce(fem.assemble_scalar(self.work), op=MPI.SUM)
+
+        def norm(form) -> float:
+            b = fem.petsc.assemble_vector(form)
+            b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            fem.petsc.set_bc(b, bcs, scale=0.0)
+            value = b.norm()
+            b.destroy()
+            return value
+
+        force = norm(self.force) if self.eta_over_dt.value != 0.0 else 0.0
+        applied = norm(self.applied)
+        return {"stabilization_viscosity_MPa_s": self.eta,
+                "stabilization_force_ratio": force / applied if applied > 0.0 else 0.0,
+                "stabilization_dissipated_mJ": self.dissipated_mJ}
 
 
 @dataclass

@@ -4,7 +4,8 @@ Stored energy (reference configuration, mm-N-MPa):
     Pi(u) = sum_regions int W_r(F) dX,
 and the residual adds one term per load (fem.loads): the weight -s(t) int rho g . v dX, the
 follower pressure of every pressurized surface p_s(t) int J F^-T N . v dA (the traction -p n da
-of the air on the deformed wall, pulled back with Nanson's formula), the contact penalty:
+of the air on the deformed wall, pulled back with Nanson's formula), the contact penalty, and
+where a scene asks for it the viscous regularization of load stepping (Kelvin-Voigt, fem.loads):
     R(u; v, t) = dPi(u; v) + sum_k R_k(u; v, t).
 The tangent is the Gateaux derivative of R, so it contains the (non-symmetric) load stiffness
 of the follower pressure; ``Mechanics.load_vector`` is dR/dt.
@@ -33,6 +34,7 @@ from .loads import (
     FollowerPressure,
     Gravity,
     LoadSet,
+    ViscousStabilization,
     VolumeControl,
     cavity_volume_form,
     deformed_area_normal,
@@ -74,6 +76,8 @@ class Mechanics:
     interfaces: dict[tuple[str, str], Any] = field(default_factory=dict)
     # every load as an object (fem.loads): set_load(t) drives them all, load_vector is dR/dt
     loads: LoadSet = field(default_factory=LoadSet)
+    # the adaptive viscous stabilization of load stepping (scene.solver.stabilization_viscosity_MPa_s), or None
+    stabilization: ViscousStabilization | None = None
 
     def __post_init__(self) -> None:
         if self.state is None:
@@ -280,6 +284,14 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         n = deformed_area_normal(F, N)
         contact = Contact(cs, axis, plane, g, cs.penalty_MPa_per_mm * g_pos, ds(fid), ufl.sqrt(ufl.dot(n, n)))
         loads.loads.append(contact)
+    stabilization = None
+    if scene.solver.stabilization_viscosity_MPa_s > 0.0:
+        applied = [ld.residual for ld in loads.loads if isinstance(ld, (FollowerPressure, Gravity))]
+        stabilization = ViscousStabilization.on(scene.solver.stabilization_viscosity_MPa_s, u, v,
+                                                ufl.Measure("dx", domain=mesh, metadata=md),
+                                                sum(applied[1:], applied[0]))
+        loads.loads.append(stabilization)
+        R = R + stabilization.residual
     dR = ufl.derivative(R, state, d_state)
 
     fdim = mesh.topology.dim - 1
@@ -305,7 +317,8 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     F_out = ufl.variable(ufl.Identity(3) + ufl.grad(u)) if mixed else F
     return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F_out, R, dR, bcs,
                      materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
-                     volume_control, contact, slack, state, np.asarray(u_map) if mixed else None, loads=loads)
+                     volume_control, contact, slack, state, np.asarray(u_map) if mixed else None, loads=loads,
+                     stabilization=stabilization)
 
 
 def _refuse_in_mixed(scene: Scene) -> None:
@@ -318,6 +331,9 @@ def _refuse_in_mixed(scene: Scene) -> None:
     if scene.solver.stability_eigenvalues:
         raise SceneError(f"{where}: scene.solver.stability_eigenvalues needs the displacement formulation "
                          "(the mixed tangent is a saddle point: its lowest eigenvalue is not a stability test)")
+    if scene.solver.stabilization_viscosity_MPa_s:
+        raise SceneError(f"{where}: scene.solver.stabilization_viscosity_MPa_s is not supported with it yet "
+                         "(use 'displacement')")
     if scene.solver.continuation != "load":
         raise SceneError(f"{where}: scene.solver.continuation = '{scene.solver.continuation}' is not supported "
                          "with it yet (use 'load')")

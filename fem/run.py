@@ -170,6 +170,8 @@ def run_scene(
                             u=mech.u.x.array.copy() if fields or render else None)
                 if mech.interfaces:
                     folder.write_interface_fields(mech)
+            if mech.stabilization is not None:
+                values.update(mech.stabilization.measure(mech.bcs))
             for column, monitor in monitors.items():
                 found = len(monitor.critical)
                 values[column] = monitor.update(t, len(p_history))
@@ -199,7 +201,8 @@ def run_scene(
             result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
                           on_converged, should_stop, say, min_jacobian=min_j,
                           easy_iterations=scene.solver.easy_iterations, breakpoints=breaks, slack=mech.slack,
-                          describe=scene.describe, predictor=scene.solver.predictor)
+                          describe=scene.describe, predictor=scene.solver.predictor,
+                          stabilization=mech.stabilization)
         t_solve = time.perf_counter()
         # only the model's own tangent can stop its Newton solve (the antisymmetric modes are
         # outside the half model's space)
@@ -209,6 +212,12 @@ def run_scene(
             result = dataclasses.replace(result, message=f"{result.message}; {why_short}")
         for line in strain_range.warnings():
             _say(comm, False, line)
+        viscous = _viscous_record(mech, result.steps)
+        if viscous and viscous["last_force_ratio"] > 0.0:
+            share = f"{viscous['last_force_ratio']:.3g}"
+            result = dataclasses.replace(result, message=f"{result.message}; the last state is not an elastic "
+                                         f"equilibrium: the viscous regularization carries {share} x the applied "
+                                         "load there (it did not settle without it)")
 
         rows = []
         for k, s in enumerate(result.steps):
@@ -226,7 +235,9 @@ def run_scene(
                  **{f"added_volume{i}_mL": "mL" for i, p in enumerate(scene.pressures) if p.control == "volume"},
                  **{q.name: q.unit or _unit_from_name(q.name) for q in scene.qois},
                  **{column: "MPa/mm^2" for column in monitors},
-                 **{NEGATIVE_COUNT_COLUMNS[column]: "-" for column in monitors}}
+                 **{NEGATIVE_COUNT_COLUMNS[column]: "-" for column in monitors},
+                 **({"stabilization_viscosity_MPa_s": "MPa s", "stabilization_force_ratio": "-",
+                     "stabilization_dissipated_mJ": "mJ"} if mech.stabilization is not None else {})}
         error_rel = None
         if ref is not None and rows:
             mat = materials[next(iter(materials))]
@@ -304,6 +315,7 @@ def run_scene(
             "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),
             "error_rel_max": error_rel, "stability": stability, "imperfection": imperfection,
+            "viscous_regularization": viscous,
             "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
             "fields_time_axis": scene.time_axis(), "view": {"mirror": list(mirror)},
         })
@@ -375,3 +387,15 @@ def _material_record(m) -> dict[str, Any]:
                                 "fit_error_rel": m.iso.fit_error}
     return rec
 
+
+def _viscous_record(mech: Any, steps: list) -> dict[str, Any] | None:
+    """What the viscous regularization did on the path (None when the scene has none): where it
+    was on, the largest share of the load it carried, and that share at the last state."""
+    if mech.stabilization is None:
+        return None
+    on = [s for s in steps if s.values.get("stabilization_viscosity_MPa_s", 0.0) > 0.0]
+    ratios = [s.values.get("stabilization_force_ratio", 0.0) for s in steps]
+    return {"eta0_MPa_s": mech.stabilization.eta0, "steps_with_viscosity": len(on),
+            "t_first": on[0].t if on else None, "t_last": on[-1].t if on else None,
+            "max_force_ratio": max(ratios, default=0.0), "last_force_ratio": ratios[-1] if ratios else 0.0,
+            "dissipated_mJ": mech.stabilization.dissipated_mJ}

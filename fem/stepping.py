@@ -145,7 +145,7 @@ class _Path:
         return self.result
 
     def _retry(self, res: Any, jmin: float, said: str, step: str, size: str, restore: Callable[[], None],
-               t: float, of: str = "") -> bool:
+               t: float, of: str = "", halve: bool = True) -> bool:
         """A failed step: count it, say it (``said``, e.g. "step to ..."), go back to the last
         converged state t (``restore``) and halve the step (``size``: "dt" or "ds", a fraction
         ``of`` what).  False, with the path ended, once it is below dt_min (``step``: the step that
@@ -153,9 +153,10 @@ class _Path:
         self.fails += 1
         why = _why(res, jmin)
         if self.progress:
-            self.progress(f"  {said} failed ({why}, {res.iterations} its); halving {size}")
+            self.progress(f"  {said} failed ({why}, {res.iterations} its); "
+                          + (f"halving {size}" if halve else "again with viscosity"))
         restore()
-        if self.control.rejected():
+        if not halve or self.control.rejected():
             return True
         self._end(False, f"no convergence: {step} failed ({why}) with {size} below dt_min={self.control.dt_min:g}"
                          f"{of}; last converged {self.describe(t)}", t)
@@ -179,10 +180,11 @@ class LoadSteps(_Path):
                  control: StepController, on_converged: Callable[[float], dict[str, float]] = lambda t: {},
                  progress: Callable[[str], None] | None = None, min_jacobian: Callable[[], float] | None = None,
                  breakpoints: tuple[float, ...] = (), slack: object | None = None,
-                 describe: Callable[[float], str] = lambda t: f"t={t:.6g}", predictor: str = "secant") -> None:
+                 describe: Callable[[float], str] = lambda t: f"t={t:.6g}", predictor: str = "secant",
+                 stabilization: Any | None = None) -> None:
         super().__init__(control, on_converged, progress, min_jacobian, describe)
         self.solver, self.set_load, self.t_start, self.t_end = solver, set_load, t_start, t_end
-        self.slack, self.predictor = slack, predictor
+        self.slack, self.predictor, self.stabilization = slack, predictor, stabilization
         self.stops = sorted(b for b in breakpoints if t_start < b < t_end)
         self.t = t_start
 
@@ -209,11 +211,16 @@ class LoadSteps(_Path):
                 if not math.isfinite(solver.residual_norm()):
                     u_n.copy(u.vector)
                     u.x.scatter_forward()
+            if self.stabilization is not None:
+                self.stabilization.begin_step(u_n, t_new - t)
             res = solver.solve()
             if self.slack is not None and not self.steps and not res.converged:
                 res = self._slack_continuation(res, u_n)
             self.total_its += res.iterations
             jmin = self._jmin(res)
+            if res.converged and jmin > 0.0 and self.stabilization is not None and self.stabilization.eta > 0.0 \
+                    and (t_new >= t_end or snap_to_breakpoint(t_new, stops, span) in stops):
+                res, jmin = self._settle(res, jmin)
             if res.converged and jmin > 0.0:
                 _converged(self.steps, t_new, t_new - t, res, t0, jmin, self.on_converged, self.progress,
                            self.describe, f"dt={t_new - t:.3g}")
@@ -224,8 +231,15 @@ class LoadSteps(_Path):
                 t_prev, t = (None if landed in stops else t), landed
                 self.t = t
                 ctl.accepted(res.iterations)
+                if self.stabilization is not None:
+                    self.stabilization.relax()
                 yield self.steps[-1]  # the consumer's stop criterion applies to every step, the last too
                 continue
+            # a step that failed without viscosity is tried again at the same size with it
+            halve = True
+            if self.stabilization is not None:
+                halve = self.stabilization.eta > 0.0
+                self.stabilization.stiffen()
 
             def restore(t: float = t) -> None:
                 u_n.copy(u.vector)
@@ -234,9 +248,37 @@ class LoadSteps(_Path):
                 solver.reset()
 
             if not self._retry(res, jmin, f"step to {self.describe(t_new)}",
-                               f"the step from {self.describe(t)} to {self.describe(t_new)}", "dt", restore, t):
+                               f"the step from {self.describe(t)} to {self.describe(t_new)}", "dt", restore, t,
+                               halve=halve):
                 return
         self._end(True, "completed", t)
+
+    def _settle(self, res: Any, jmin: float) -> tuple[Any, float]:
+        """At a breakpoint or the path's end, a state converged with viscosity: solve again at the
+        same load without it.  If that converges, the state is an equilibrium of the elastic
+        problem and replaces the viscous one (the viscosity is then off); otherwise the viscous
+        state is kept, and its record says how much of the load the viscosity carries."""
+        solver, u, stab = self.solver, self.solver.u, self.stabilization
+        kept = u.vector.copy()
+        stab.eta_over_dt.value = 0.0
+        settled = solver.solve()
+        self.total_its += settled.iterations
+        jmin_s = self._jmin(settled)
+        if settled.converged and jmin_s > 0.0:
+            stab.eta = 0.0
+            if self.progress:
+                self.progress(f"  settled without viscosity at the breakpoint ({settled.iterations} its)")
+            kept.destroy()
+            return dataclasses.replace(settled, iterations=res.iterations + settled.iterations), jmin_s
+        kept.copy(u.vector)
+        u.x.scatter_forward()
+        kept.destroy()
+        solver.reset()
+        stab.restore_rate()
+        if self.progress:
+            self.progress(f"  no equilibrium without viscosity at the breakpoint ({_why(settled, jmin_s)}); "
+                          "the viscous state is kept")
+        return res, jmin
 
     def _slack_continuation(self, res: Any, u_n: Any) -> Any:
         """Retry the first step as a continuation in the slack threads' stiffness (see ``ramp``)."""
@@ -348,6 +390,7 @@ def ramp(
     slack: object | None = None,
     describe: Callable[[float], str] = lambda t: f"t={t:.6g}",
     predictor: str = "secant",
+    stabilization: Any | None = None,
 ) -> RampResult:
     """Advance the load parameter from t_start to t_end by ``LoadSteps`` (module docstring).
 
@@ -363,9 +406,12 @@ def ramp(
     and each stage shrinks the jump of the tangent the next one crosses.  Only the last,
     tension-only solution is recorded.  ``describe(t)`` says what t is in the scene's units
     (a pressure, a time) for progress lines and messages.
+    ``stabilization`` (fem.loads.ViscousStabilization, or None): told the converged state and dt
+    before each solve, stiffened after each failure (beside the halved step) and relaxed after
+    each converged step.
     """
     path = LoadSteps(solver, set_load, t_start, t_end, StepController(dt_initial, dt_min, dt_max, easy_iterations),
-                     on_converged, progress, min_jacobian, breakpoints, slack, describe, predictor)
+                     on_converged, progress, min_jacobian, breakpoints, slack, describe, predictor, stabilization)
     return drive(path, should_stop)
 
 

@@ -197,6 +197,15 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         fail("scene.solver.easy_iterations", f"{solver.easy_iterations} must be in [1, max_it = {solver.max_it}]")
     if solver.continuation not in ("load", "arc_length", "volume"):
         fail("scene.solver.continuation", f"'{solver.continuation}' must be 'load', 'arc_length' or 'volume'")
+    eta = solver.stabilization_viscosity_MPa_s
+    if not 0.0 <= eta <= 1e3:  # NaN fails the comparison too
+        fail("scene.solver.stabilization_viscosity_MPa_s", f"{eta} must be in [0, 1e3] MPa s")
+    if eta and solver.continuation != "load":
+        fail("scene.solver.stabilization_viscosity_MPa_s",
+             f"regularizes load steps; continuation = '{solver.continuation}' is not supported with it (use 'load')")
+    if eta and solver.stability_eigenvalues:
+        fail("scene.solver.stabilization_viscosity_MPa_s", "the stability monitor (stability_eigenvalues) would "
+                                                           "read the viscous tangent; use one or the other")
     if not 0 <= solver.stability_eigenvalues <= 20:
         fail("scene.solver.stability_eigenvalues", f"{solver.stability_eigenvalues} must be in 0..20")
     if solver.stability_antisymmetric_bc:

@@ -221,6 +221,12 @@ class SolverSpec:
     # solves for its pressure (fem.bordered.VolumeControlledNewton), which passes pressure
     # maxima.  A scene with a [[pressure]] of control = "volume" takes "volume", and only it.
     continuation: str = "load"
+    # Adaptive viscous regularization of load stepping (fem.loads.ViscousStabilization): a
+    # Kelvin-Voigt viscosity eta0 in MPa s (s: the path's time unit), 0 = off.  eta is 0 until a
+    # step fails; it is then eta0, doubled at each further failure beside the halved dt, and
+    # halved after every converged step (0 below eta0/1000).  At a breakpoint and at the end
+    # of the path a viscous state is solved again without viscosity, so that it is an equilibrium.
+    stabilization_viscosity_MPa_s: float = 0.0
     petsc: dict[str, Any] = field(default_factory=dict)
 
 

@@ -190,6 +190,14 @@ SOLVER = {
         "path = [[0.0, 0.0], [1.0, 45.0]]", 'control = "volume"\nadded_volume_mL = [[0.0, 0.0], [1.0, 2.0]]')),
                               [], "scene.solver.continuation: scene.pressure[0] is volume-controlled: its path is "
                                   "followed by continuation = 'volume'"),
+    "negative_viscosity": (tube(lambda t: t + "\n[solver]\nstabilization_viscosity_MPa_s = -1e-3\n"), [],
+                           "scene.solver.stabilization_viscosity_MPa_s: -0.001 must be in [0, 1e3] MPa s"),
+    "viscosity_with_arc_length": (
+        tube(lambda t: t + '\n[solver]\nstabilization_viscosity_MPa_s = 1e-3\ncontinuation = "arc_length"\n'), [],
+        "scene.solver.stabilization_viscosity_MPa_s: regularizes load steps; continuation = 'arc_length'"),
+    "viscosity_with_eigenvalues": (
+        tube(lambda t: t + "\n[solver]\nstabilization_viscosity_MPa_s = 1e-3\nstability_eigenvalues = 2\n"), [],
+        "scene.solver.stabilization_viscosity_MPa_s: the stability monitor"),
     "too_many_eigenvalues": (tube(lambda t: t + "\n[solver]\nstability_eigenvalues = 50\n"), [],
                              "scene.solver.stability_eigenvalues: 50 must be in 0..20"),
     "antisymmetric_without_eigenvalues": (tube(lambda t: t + '\n[solver]\nstability_antisymmetric_bc = "sym"\n'), [],
