@@ -198,9 +198,11 @@ class ViscousStabilization:
     change E), and it stiffens the tangent by (eta / dt) on every strain mode: a material that
     loses stability (a tangent modulus -|E_t| on strains of any wavelength) has a positive
     definite incremental problem once eta / dt > |E_t|, so Newton converges and the path moves
-    through the unstable band as the viscous solid would.  eta is 0 until a step fails; each
-    failure sets it to max(2 eta, eta0) and the step halves (eta / dt quadruples); each converged
-    step halves it, to 0 below eta0 / 1000.  A state with eta = 0 is an equilibrium.
+    through the unstable band as the viscous solid would.  eta is 0 until a step fails; a step
+    that failed without viscosity is tried again at the same size with eta0, and one that failed
+    with it halves while eta doubles (eta / dt quadruples); each converged step halves eta, to 0
+    below eta0 / 1000.  A state with eta = 0 is an equilibrium (fem.stepping settles a viscous
+    state at a breakpoint or the path's end without viscosity where that converges).
 
     Reported per converged step (``measure``): eta, the viscous force as a fraction of the applied
     load (Euclidean norms of the assembled vectors, Dirichlet rows zeroed), and the energy the

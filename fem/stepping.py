@@ -6,7 +6,10 @@ to it; when it is exhausted (or the consumer stops early), its ``result`` says h
 ended.  The step size is a ``StepController``'s: it grows after easy solves and halves after a
 failed one (no convergence, a non-finite residual, det F <= 0 at a quadrature point), and below
 dt_min the path stops with a report of the last converged load.  After a failure the solver is
-rebuilt.  Unconverged states are never yielded nor handed to the callbacks.
+rebuilt.  Unconverged states are never yielded nor handed to the callbacks.  A scene's viscous
+regularization (``fem.loads.ViscousStabilization``) is told each step's start and size, switched
+on or doubled by a failure, relaxed by each converged step, and at breakpoints and the path's
+end its state is settled without it where that converges.
 
 ``ramp`` and ``arc_length`` drive a strategy to its end (or to a scene's stop criterion): the
 one loop every scene runs.  FElupe's ``Step.generate`` is the model.
@@ -220,7 +223,7 @@ class LoadSteps(_Path):
             jmin = self._jmin(res)
             if res.converged and jmin > 0.0 and self.stabilization is not None and self.stabilization.eta > 0.0 \
                     and (t_new >= t_end or snap_to_breakpoint(t_new, stops, span) in stops):
-                res, jmin = self._settle(res, jmin)
+                res, jmin = self._settle(res, jmin, t_new)
             if res.converged and jmin > 0.0:
                 _converged(self.steps, t_new, t_new - t, res, t0, jmin, self.on_converged, self.progress,
                            self.describe, f"dt={t_new - t:.3g}")
@@ -253,7 +256,7 @@ class LoadSteps(_Path):
                 return
         self._end(True, "completed", t)
 
-    def _settle(self, res: Any, jmin: float) -> tuple[Any, float]:
+    def _settle(self, res: Any, jmin: float, t: float) -> tuple[Any, float]:
         """At a breakpoint or the path's end, a state converged with viscosity: solve again at the
         same load without it.  If that converges, the state is an equilibrium of the elastic
         problem and replaces the viscous one (the viscosity is then off); otherwise the viscous
@@ -267,7 +270,7 @@ class LoadSteps(_Path):
         if settled.converged and jmin_s > 0.0:
             stab.eta = 0.0
             if self.progress:
-                self.progress(f"  settled without viscosity at the breakpoint ({settled.iterations} its)")
+                self.progress(f"  settled without viscosity at {self.describe(t)} ({settled.iterations} its)")
             kept.destroy()
             return dataclasses.replace(settled, iterations=res.iterations + settled.iterations), jmin_s
         kept.copy(u.vector)
@@ -276,7 +279,7 @@ class LoadSteps(_Path):
         solver.reset()
         stab.restore_rate()
         if self.progress:
-            self.progress(f"  no equilibrium without viscosity at the breakpoint ({_why(settled, jmin_s)}); "
+            self.progress(f"  no equilibrium without viscosity at {self.describe(t)} ({_why(settled, jmin_s)}); "
                           "the viscous state is kept")
         return res, jmin
 

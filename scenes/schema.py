@@ -223,8 +223,8 @@ class SolverSpec:
     continuation: str = "load"
     # Adaptive viscous regularization of load stepping (fem.loads.ViscousStabilization): a
     # Kelvin-Voigt viscosity eta0 in MPa s (s: the path's time unit), 0 = off.  eta is 0 until a
-    # step fails; it is then eta0, doubled at each further failure beside the halved dt, and
-    # halved after every converged step (0 below eta0/1000).  At a breakpoint and at the end
+    # step fails; that step is tried again with eta0, a further failure doubles eta and halves
+    # dt, and every converged step halves eta (0 below eta0/1000).  At a breakpoint and at the end
     # of the path a viscous state is solved again without viscosity, so that it is an equilibrium.
     stabilization_viscosity_MPa_s: float = 0.0
     petsc: dict[str, Any] = field(default_factory=dict)

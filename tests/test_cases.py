@@ -8,9 +8,9 @@
   incomplete must still end incomplete with the same message.  A verification case's error
   against its exact 1D reference must stay within 10 % of the recorded one.
 
-``make test`` runs the six verification cases, one cuff chamber of each outcome and one
-free-bending actuator; ``SPA_ALL_CASES=1`` (``make test-cases``) runs all of them (about 30 min
-on 2 cores: the twelve bending cases take 80-150 s each).
+``make test`` runs the six verification cases and the A15 and A10 cuff chambers;
+``SPA_ALL_CASES=1`` (``make test-cases``) runs all of them (the twelve bending cases take 80-240 s
+each, the A10 Model A and B cuffs, regularized, ALL_A10_CUFF_TIME).
 """
 
 import os
@@ -23,8 +23,11 @@ from studies.cases import CASES, cheapest_fidelity, error_rel, key_number, shipp
 from conftest import ROOT
 
 RECORDS = tomllib.loads((ROOT / "tests" / "case_records.toml").read_text())
+# The shipped bending cases (80-240 s each) run under SPA_ALL_CASES only: tests/test_actuator.py
+# covers the actuator on coarse variants, and the A10 chamber's regularized cycle (about 3 min)
+# took the bending record's place in the 30-minute budget of make test.
 IN_MAKE_TEST = ["tube_neohooke", "tube_yeoh", "tube_fiber", "sphere_neohooke", "sphere_volume",
-                "sphere_pressure_limit", "cuff/chamber_a15", "cuff/chamber_a10", "bending/8-10-16_dragon_skin_10_free"]
+                "sphere_pressure_limit", "cuff/chamber_a15", "cuff/chamber_a10"]
 ALL = os.environ.get("SPA_ALL_CASES") == "1"
 
 
@@ -68,5 +71,10 @@ def test_case_runs_unchanged(case, tmp_path):
         return
     value = key_number(case, rec["history"])
     assert value == pytest.approx(record["value"], rel=record["rel_tol"]), (record["quantity"], record["how"])
+    if record["how"] == "max" and "stabilization_viscosity_MPa_s" in rec["history"][0]:
+        # a viscously regularized path (the A10 cuff): its key state must be an elastic
+        # equilibrium, settled without viscosity, not a state the viscosity holds
+        top = max(rec["history"], key=lambda s: s[record["quantity"]])
+        assert top["stabilization_viscosity_MPa_s"] == 0.0 and top["stabilization_force_ratio"] == 0.0, top
     if "error_rel" in record:
         assert error_rel(rec["history"]) <= 1.1 * record["error_rel"] + 1e-12

@@ -33,6 +33,35 @@ def test_one_and_two_ranks_agree(case, tmp_path):
 
 
 @pytest.mark.mpi
+def test_viscous_path_through_the_a10_band_lands_on_the_exact_equilibrium_on_one_and_two_ranks(tmp_path):
+    """The tube of tests/test_stability.py with the A10 Yeoh set, whose load stepping alone stops
+    at about 0.13 kPa in the unstable band, with the adaptive Kelvin-Voigt regularization
+    (fem.loads.ViscousStabilization, eta0 = 1e-3 MPa s over the unit path).  The steps that fail
+    in the band switch the viscosity on, the path passes the snap, and at 45 kPa the state is
+    settled without viscosity: an equilibrium of the A10 energy.  Against the 1D radial solution
+    of that energy at 45 kPa, measured: inner radius 13.624939 against 13.624987 mm (3.5e-6),
+    with the viscous force up to 1.37x the load during the snap and 0 at the end.  On 2 ranks the
+    failures (and so the viscous path) may differ by round-off, but the settled state must not:
+    the same radius to 1e-6."""
+    text = (ROOT / "cases" / "tube_neohooke.toml").read_text()
+    text = text.replace('law = "neo_hookean"\nmu_MPa = 0.1', 'preset = "yeoh_a10"')
+    scene = tmp_path / "tube_a10.toml"
+    scene.write_text(text + "\n[solver]\nstabilization_viscosity_MPa_s = 1e-3\n")
+    last = {}
+    for ranks in (1, 2):
+        out = tmp_path / f"np{ranks}"
+        proc = cli("run", str(scene), "--out", str(out), "--no-render", "--no-fields", "--quiet", ranks=ranks)
+        assert proc.returncode == 0, proc.stderr
+        steps = json.loads((out / "history.json").read_text())["steps"]
+        last[ranks] = steps[-1]
+        assert last[ranks]["pressure_kPa"] == pytest.approx(45.0)
+        assert last[ranks]["stabilization_viscosity_MPa_s"] == 0.0 and last[ranks]["stabilization_force_ratio"] == 0.0
+        assert max(s["stabilization_force_ratio"] for s in steps) > 1e-2  # the viscosity carried the snap
+        assert last[ranks]["error_rel"] < 1e-4
+    assert last[1]["inner_radius_mm"] == pytest.approx(last[2]["inner_radius_mm"], rel=1e-6)
+
+
+@pytest.mark.mpi
 def test_bad_input_under_mpi_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(open("cases/tube_neohooke.toml").read().replace("outer_radius_mm = 20.0", "outer_radius_mm = 5.0"))

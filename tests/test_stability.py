@@ -1,7 +1,6 @@
 """Drucker stability: the A10 Yeoh set is unstable at small strains, the others are not."""
 
 import numpy as np
-import pytest
 
 from materials.presets import law_from_preset
 from materials.stability import drucker_check
@@ -86,29 +85,3 @@ def test_a_run_warns_only_if_its_strains_reach_the_unstable_range(tmp_path, caps
         assert rec["unstable_range_reached"] == warned
         assert 0 < rec["max_I1bar_minus_3_reached"] < 37
 
-
-@pytest.mark.slow
-def test_viscous_regularization_carries_the_a10_tube_through_its_band_onto_the_exact_equilibrium(tmp_path):
-    """The same A10 tube with the adaptive Kelvin-Voigt regularization (fem.loads.ViscousStabilization,
-    eta0 = 1e-3 MPa s over the unit path): the steps that fail in the unstable band switch the
-    viscosity on, the path passes the snap, and at 45 kPa the state, settled without viscosity,
-    is an equilibrium of the A10 energy.  The snap is a real one: load stepping alone stops at
-    about 0.13 kPa (the test above).  Against the 1D radial solution of the same energy at
-    45 kPa: measured error 3.5e-6 (inner radius 13.624939 against 13.624987 mm), with the viscous
-    force up to 1.4x the load during the snap (measured max ratio 1.37), and 0 at the end."""
-    import json
-
-    from helpers import run, variant
-
-    def edit(d):
-        d["materials"]["wall"] = {"preset": "yeoh_a10", "kappa_over_mu": 100.0}
-        d["solver"] = {"stabilization_viscosity_MPa_s": 1e-3}
-
-    summary = run(variant("tube_neohooke", edit), tmp_path, "a10_viscous")
-    assert summary.ok
-    steps = json.loads((summary.folder / "history.json").read_text())["steps"]
-    last = steps[-1]
-    assert last["pressure_kPa"] == pytest.approx(45.0)
-    assert last["stabilization_viscosity_MPa_s"] == 0.0 and last["stabilization_force_ratio"] == 0.0
-    assert max(s["stabilization_force_ratio"] for s in steps) > 1e-2  # the viscosity carried the snap
-    assert last["error_rel"] < 1e-4
