@@ -89,8 +89,13 @@ class Mechanics:
 
     @property
     def element(self) -> str:
-        """The element as the run's header and sidecar name it: P2, or P2-P1 mixed."""
-        return f"P{self.fidelity.degree}" + ("-P1 mixed" if self.mixed else "")
+        """The element as the run's header and sidecar name it: P2, or P2-P1 mixed (naming the
+        regions that keep the displacement formulation on the mixed space)."""
+        if not self.mixed:
+            return f"P{self.fidelity.degree}"
+        plain = [n for n, m in self.scene.materials.items()
+                 if (m.formulation or self.fidelity.formulation) == "displacement"]
+        return f"P{self.fidelity.degree}-P1 mixed" + (f" ({', '.join(plain)}: displacement)" if plain else "")
 
     def sync(self) -> None:
         """Copy the displacement of the mixed state into u (nothing to do otherwise)."""
@@ -195,7 +200,14 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
             ids.append(tags.facets[n])
         return ids
 
-    mixed = fidelity.formulation == "mixed"
+    # the formulation of each region: its own, or the fidelity's; a mixed fidelity or one mixed
+    # region puts the whole mesh on the mixed space
+    formulation = {name: spec.formulation or fidelity.formulation for name, spec in scene.materials.items()}
+    mixed = fidelity.formulation == "mixed" or "mixed" in formulation.values()
+    if mixed and fidelity.degree != 2:
+        name = next(n for n, f in formulation.items() if f == "mixed")
+        raise SceneError(f"scene.materials.{name}.formulation: 'mixed' is Taylor-Hood P2/P1, and the fidelity's "
+                         f"degree is {fidelity.degree} (give degree = 2)")
     if mixed:
         _refuse_in_mixed(scene)
         # Taylor-Hood: u in P2, p in P1.  The Newton unknown is the pair w = (u, p); u, on the
@@ -232,12 +244,20 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     body = []  # (rho g, dx of the region) of every region with a density
     has_slack = any(f.tension_only for m in materials.values() for f, _ in m.fibers)
     slack = fem.Constant(mesh, PETSc.ScalarType(0.0)) if has_slack else None
+    projections = []  # the p-rows of displacement regions on the mixed space
     for name, mat in materials.items():
         fibers = region_fibers(mat, x, scene.geometry)
-        if mixed:
+        if formulation[name] == "mixed":
             Wd = mixed_strain_energy(F, pressure_field, mat.iso, mat.vol, fibers, slack)
         else:
             Wd = strain_energy(F, mat.iso, mat.vol, fibers, slack)
+            if mixed:
+                # U(J) stays in this region's momentum balance; its p-rows are those of the mixed
+                # regions, (J - 1 - U*'(p)) q, so p is the projection of U'(J) here, continuous
+                # with the mixed regions' p (as across any material interface of Taylor-Hood)
+                pv = ufl.variable(pressure_field)
+                J_p = 1.0 + ufl.diff(mat.vol.psi_vol_conjugate(pv), pv)
+                projections.append((ufl.det(F) - J_p) * ufl.split(w_test)[1] * dx(tags.cells[name]))
         densities[name] = Wd
         Pi = Pi + Wd * dx(tags.cells[name])
         if scene.gravity_m_s2 is not None and mat.density_kg_m3 > 0:
@@ -245,6 +265,8 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
             body.append((ufl.as_vector([1e-9 * mat.density_kg_m3 * g for g in scene.gravity_m_s2]),
                          dx(tags.cells[name])))
     R = ufl.derivative(Pi, state, w_test)
+    for row in projections:
+        R = R + row
     # The loads (fem.loads), each one term of R with its own parameter and dR/dt
     loads = LoadSet()
     if body:

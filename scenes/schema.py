@@ -120,6 +120,11 @@ class MaterialSpec:
     # Multiplies every stress of the isotropic law (its moduli; kappa_over_mu follows).  1 for
     # a prediction; only the documented calibration protocol (docs/validation.md) sets it.
     stress_scale: float = 1.0
+    # "displacement" or "mixed" for this region ("": the fidelity's formulation).  A mixed
+    # fidelity or one mixed region puts the whole mesh on the Taylor-Hood (u, p) space; a
+    # displacement region there keeps its U(J) in the momentum balance, and p is only the
+    # projection of U'(J) on it.
+    formulation: str = ""
 
 
 @dataclass(frozen=True)
@@ -452,6 +457,8 @@ def material_spec(where: str, table: dict[str, Any]) -> MaterialSpec:
         fail(f"{where}.{next(iter(params))}", "parameters cannot be combined with a preset")
     if spec.on_unstable not in ("warn", "refuse"):
         fail(f"{where}.on_unstable", f"'{spec.on_unstable}' must be 'warn' or 'refuse'")
+    if spec.formulation not in ("", "displacement", "mixed"):
+        fail(f"{where}.formulation", f"'{spec.formulation}' must be 'displacement' or 'mixed'")
     if (spec.kappa_MPa > 0) == (spec.kappa_over_mu > 0):
         fail(where, "give exactly one positive 'kappa_MPa' or 'kappa_over_mu' (volumetric stiffness)")
     if spec.density_kg_m3 < 0:

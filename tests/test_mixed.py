@@ -15,10 +15,11 @@ import pytest
 from conftest import ROOT, cli
 
 
-def tube(tmp_path, name: str, formulation: str, kappa_over_mu: float, linear: str = "mumps", extra: str = ""):
+def tube(tmp_path, name: str, formulation: str, kappa_over_mu: float, linear: str = "mumps", extra: str = "",
+         wall: str = ""):
     scene = tmp_path / f"{name}.toml"
     scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "tube_neohooke.toml"}"\nname = "{name}"\n'
-                     f'[materials.wall]\nkappa_over_mu = {kappa_over_mu}\n'
+                     f'[materials.wall]\nkappa_over_mu = {kappa_over_mu}\n{wall}'
                      f'[fidelity.fast]\nformulation = "{formulation}"\n[solver]\nlinear = "{linear}"\n' + extra)
     out = tmp_path / name
     proc = cli("run", str(scene), "--out", str(out), "--no-render", "--no-fields", "--quiet")
@@ -109,3 +110,25 @@ def test_mixed_tangent_against_finite_differences(tmp_path):
     assert proc.returncode == 0, proc.stderr
     err = float(proc.stdout.strip().split()[-1])
     assert err < 1e-7
+
+
+@pytest.mark.slow
+def test_the_formulation_is_chosen_per_material(tmp_path):
+    """``[materials.<region>] formulation`` overrides the fidelity's.  A region left on
+    "displacement" in a mixed space keeps U(J) in its momentum balance, and its p-rows only
+    project U'(J): its displacement must equal the displacement formulation's (to Newton's
+    tolerance), and a region set "mixed" in a displacement fidelity must give the mixed answer.
+    The tube at kappa/mu = 1e4, where the two differ by 2.4e-3 (the locking above)."""
+    plain, plain_steps = tube(tmp_path, "plain", "displacement", 1e4)
+    mixed, mixed_steps = tube(tmp_path, "mixed", "mixed", 1e4)
+    wall_plain, wall_plain_steps = tube(tmp_path, "wall_plain", "mixed", 1e4,
+                                        wall='formulation = "displacement"\n')
+    wall_mixed, wall_mixed_steps = tube(tmp_path, "wall_mixed", "displacement", 1e4,
+                                        wall='formulation = "mixed"\n')
+    assert wall_plain["mesh"]["element"] == "P2-P1 mixed (wall: displacement)"
+    assert wall_mixed["mesh"]["element"] == "P2-P1 mixed"
+    r = {k: s[-1]["inner_radius_mm"] for k, s in (("plain", plain_steps), ("mixed", mixed_steps),
+                                                   ("wall_plain", wall_plain_steps), ("wall_mixed", wall_mixed_steps))}
+    assert abs(r["plain"] / r["mixed"] - 1) > 1e-3  # the two formulations differ here
+    assert r["wall_plain"] == pytest.approx(r["plain"], rel=1e-8)
+    assert r["wall_mixed"] == pytest.approx(r["mixed"], rel=1e-10)
