@@ -166,22 +166,32 @@ class Gravity:
 
 @dataclass
 class Contact:
-    """Penalty contact with a rigid plane x_axis = plane: penetration g = x_axis - plane.
-    The plane does not move with t, so as a load it has no parameter: ``set_load`` does nothing
-    and its ``load_vector`` is None (a moving plate would make the plane's position its s(t))."""
+    """Penalty contact with a rigid plane x_axis = plane(t): penetration g = x_axis - plane(t),
+    residual R_c = k <g>_+ v_axis dA.  A plate that moves towards the body by d(t)
+    (``ContactSpec.travel_mm``) has plane(t) = plane0 - d(t), so it is a load of the path:
+    dR_c/dt = k H(g) d'(t) v_axis dA (exact: R_c is linear in the plane's position where the
+    active set does not change).  A plane that stays has no parameter (``load_vector`` None)."""
 
     spec: Any
     axis: int
-    plane: float
+    plane0: float  # the plane at t = 0
+    plane: fem.Constant  # the plane at the path's t
+    rate: fem.Constant  # d'(t)
     penetration: Any
     pressure: Any  # k <g>_+, the penalty traction per reference area (MPa)
     ds: ufl.Measure
     deformed_area: Any  # |J F^-T N|, da / dA
+    travel_vector: Any  # k H(g) d'(t) v_axis dA
     name: str = "contact"
-    load_vector: None = None
 
     def set_load(self, t: float) -> None:
-        pass
+        if self.spec.travel_mm:
+            self.plane.value = self.plane0 - self.spec.travel(t)
+            self.rate.value = path_slope(self.spec.travel_mm, t)
+
+    @property
+    def load_vector(self) -> ufl.Form | None:
+        return self.travel_vector if self.spec.travel_mm else None
 
 
 @dataclass

@@ -270,7 +270,8 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     # The loads (fem.loads), each one term of R with its own parameter and dR/dt
     loads = LoadSet()
     if body:
-        gravity = Gravity.on(mesh, body, v, scene.t_end, ramped=not scene.pressures)
+        moving_plate = scene.contact is not None and bool(scene.contact.travel_mm)
+        gravity = Gravity.on(mesh, body, v, scene.t_end, ramped=not scene.pressures and not moving_plate)
         loads.loads.append(gravity)
         R = R + gravity.residual
     N = ufl.FacetNormal(mesh)
@@ -296,7 +297,9 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         axis = COMPONENTS[cs.axis]
         X = V.tabulate_dof_coordinates()[surface_nodes(V, facet_tags, fid), axis]
         top = mesh.comm.allreduce(float(X.max()) if X.size else -np.inf, op=MPI.MAX)
-        plane = top + cs.gap_mm
+        plane0 = top + cs.gap_mm
+        plane = fem.Constant(mesh, PETSc.ScalarType(plane0))  # moved by a plate's travel (fem.loads.Contact)
+        rate = fem.Constant(mesh, PETSc.ScalarType(0.0))
         g = ufl.SpatialCoordinate(mesh)[axis] + u[axis] - plane
         # Penalty energy (k/2) <g>_+^2 per reference area: its variation is the traction k <g>_+
         # along -axis; its second variation k H(g) is the tangent (exact for Newton).
@@ -304,7 +307,12 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         Pi_c = 0.5 * cs.penalty_MPa_per_mm * g_pos ** 2 * ds(fid)
         R = R + ufl.derivative(Pi_c, u, v)
         n = deformed_area_normal(F, N)
-        contact = Contact(cs, axis, plane, g, cs.penalty_MPa_per_mm * g_pos, ds(fid), ufl.sqrt(ufl.dot(n, n)))
+        # the travel's slope from the right: a plate moving in also presses where it just touches
+        # (g = 0, to the round-off of the coordinates)
+        touching = ufl.conditional(ufl.ge(g, -1e-9), 1.0, 0.0)
+        travel_vector = cs.penalty_MPa_per_mm * touching * rate * v[axis] * ds(fid)
+        contact = Contact(cs, axis, plane0, plane, rate, g, cs.penalty_MPa_per_mm * g_pos, ds(fid),
+                          ufl.sqrt(ufl.dot(n, n)), travel_vector)
         loads.loads.append(contact)
     stabilization = None
     if scene.solver.stabilization_viscosity_MPa_s > 0.0:
@@ -315,6 +323,14 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         loads.loads.append(stabilization)
         R = R + stabilization.residual
     dR = ufl.derivative(R, state, d_state)
+    if contact is not None:
+        # at a point that just touches the plane (g = 0, to the coordinates' round-off) the
+        # penalty's tangent k H(g) is taken from the right, k, as the travel's load vector is:
+        # a plate moving in presses there, and the reference state of a plate that starts in
+        # touch then has the plate's stiffness (arc length's first predictor needs it)
+        touch = ufl.conditional(ufl.And(ufl.ge(contact.penetration, -1e-9), ufl.le(contact.penetration, 0.0)), 1.0, 0.0)
+        du = ufl.split(d_state)[0] if mixed else d_state
+        dR = dR + scene.contact.penalty_MPa_per_mm * touch * du[contact.axis] * v[contact.axis] * contact.ds
 
     fdim = mesh.topology.dim - 1
     mesh.topology.create_connectivity(fdim, mesh.topology.dim)

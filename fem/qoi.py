@@ -259,7 +259,7 @@ def _contact(mech: Mechanics, spec: QoISpec, where: str) -> Callable[[], float]:
         return scale * comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
 
     def max_gap() -> float:
-        g = X + mech.u.x.array.reshape(-1, 3)[nodes, c.axis] - c.plane
+        g = X + mech.u.x.array.reshape(-1, 3)[nodes, c.axis] - float(c.plane.value)
         return comm.allreduce(float(g.max()) if g.size else -math.inf, op=MPI.MAX)
 
     if what == "force":

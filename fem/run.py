@@ -197,7 +197,7 @@ def run_scene(
                                 should_stop, say, min_jacobian=min_j, easy_iterations=scene.solver.easy_iterations,
                                 describe=scene.describe)
         else:
-            breaks = tuple(t for p in scene.pressures for t, _ in p.points)
+            breaks = scene.breakpoints
             result = ramp(solver, mech.set_load, 0.0, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max,
                           on_converged, should_stop, say, min_jacobian=min_j,
                           easy_iterations=scene.solver.easy_iterations, breakpoints=breaks, slack=mech.slack,

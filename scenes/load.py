@@ -256,8 +256,8 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         fail("scene.solver.continuation", "'volume' needs a [[pressure]] with control = 'volume' (the cavity "
                                           "whose added volume is prescribed)")
     contact = build_table("scene.contact", ContactSpec, data["contact"]) if "contact" in data else None
-    if not pressures and gravity is None:
-        fail("scene.pressure", "the scene has no load (give a [[pressure]] or [gravity])")
+    if not pressures and gravity is None and not (contact is not None and contact.travel_mm):
+        fail("scene.pressure", "the scene has no load (give a [[pressure]], [gravity] or a moving [contact] plate)")
     if contact is not None:
         contact.check("scene.contact")
     imperfection = None

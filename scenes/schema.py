@@ -266,7 +266,9 @@ class ContactSpec:
     Penalty method: a traction k <g>_+ along -axis on the reference surface, g the penetration
     of a surface point beyond the plane, k = ``penalty_MPa_per_mm``.  The penetration at a
     contact pressure p_c is p_c / k, so k sets the tolerance (k = 100 MPa/mm: 0.16 um at 120 mmHg).
-    ``scale`` multiplies forces and areas of a model cut on symmetry planes."""
+    ``scale`` multiplies forces and areas of a model cut on symmetry planes.
+    ``travel_mm`` [[t, d], ...]: the plane moves by d(t) towards the body (along -axis), a
+    moving rigid plate that is then a load of the path like a pressure (empty: it stays)."""
 
     surface: str
     gap_mm: float
@@ -274,6 +276,11 @@ class ContactSpec:
     axis: str = "z"
     kind: str = "plane"
     scale: float = 1.0
+    travel_mm: tuple[tuple[float, float], ...] = ()
+
+    def travel(self, t: float) -> float:
+        """The plane's travel towards the body at t (mm; 0 for a plane that stays)."""
+        return _interpolate(self.travel_mm, t) if self.travel_mm else 0.0
 
     def check(self, where: str) -> None:
         if self.kind != "plane":
@@ -284,6 +291,12 @@ class ContactSpec:
             fail(f"{where}.gap_mm", f"{self.gap_mm} must be a non-negative number")
         positive(f"{where}.penalty_MPa_per_mm", self.penalty_MPa_per_mm)
         positive(f"{where}.scale", self.scale)
+        if self.travel_mm:
+            ts = [t for t, _ in self.travel_mm]
+            if len(ts) < 2 or ts[0] != 0.0 or any(t1 < t0 for t0, t1 in zip(ts, ts[1:])) or ts[-1] <= 0:
+                fail(f"{where}.travel_mm", f"times {ts} must be two or more, start at 0 and not decrease")
+            if not all(math.isfinite(v) for pt in self.travel_mm for v in pt):
+                fail(f"{where}.travel_mm", "has a value that is not a finite number")
 
 
 @dataclass(frozen=True)
@@ -338,7 +351,18 @@ class Scene:
 
     @property
     def t_end(self) -> float:
-        return max(p.points[-1][0] for p in self.pressures) if self.pressures else 1.0
+        ends = [p.points[-1][0] for p in self.pressures]
+        if self.contact is not None and self.contact.travel_mm:
+            ends.append(self.contact.travel_mm[-1][0])
+        return max(ends) if ends else 1.0
+
+    @property
+    def breakpoints(self) -> tuple[float, ...]:
+        """The kinks of every load path (the steps land on them)."""
+        pts = [t for p in self.pressures for t, _ in p.points]
+        if self.contact is not None:
+            pts += [t for t, _ in self.contact.travel_mm]
+        return tuple(pts)
 
     def describe(self, t: float) -> str:
         """The state of the loads at t in the scene's units, e.g. "p=22.5 kPa (t=0.5)" or
@@ -350,7 +374,9 @@ class Scene:
                 loads.append(f"p{tag}={p.value_MPa(t) / PRESSURE_UNITS_TO_MPA[p.unit]:.4g} {p.unit}")
             else:
                 loads.append(f"added volume{tag}={p.added_volume_mm3(t) / 1e3:.4g} mL")
-        if not self.pressures:
+        if self.contact is not None and self.contact.travel_mm:
+            loads.append(f"plate travel={self.contact.travel(t):.4g} mm")
+        elif not self.pressures:
             loads.append(f"gravity x {t / self.t_end:.4g}")
         if self.time_unit == "s":
             return f"t={t:.4g} s: " + ", ".join(loads)

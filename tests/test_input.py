@@ -190,6 +190,10 @@ SOLVER = {
         "path = [[0.0, 0.0], [1.0, 45.0]]", 'control = "volume"\nadded_volume_mL = [[0.0, 0.0], [1.0, 2.0]]')),
                               [], "scene.solver.continuation: scene.pressure[0] is volume-controlled: its path is "
                                   "followed by continuation = 'volume'"),
+    "plate_travel_backwards": (tube(lambda t: t + '\n[contact]\nsurface = "top"\ngap_mm = 0.0\n'
+                                             'penalty_MPa_per_mm = 100.0\n'
+                                             'travel_mm = [[0.0, 0.0], [1.0, 1.0], [0.5, 2.0]]\n'),
+                               [], "scene.contact.travel_mm: times [0.0, 1.0, 0.5] must be two or more"),
     "negative_viscosity": (tube(lambda t: t + "\n[solver]\nstabilization_viscosity_MPa_s = -1e-3\n"), [],
                            "scene.solver.stabilization_viscosity_MPa_s: -0.001 must be in [0, 1e3] MPa s"),
     "viscosity_with_arc_length": (

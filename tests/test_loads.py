@@ -49,12 +49,24 @@ def _weight_only(d):
     d["gravity"] = {"g_m_s2": [0.0, -9.81, 0.0]}  # the only load: it ramps, s = t / t_end
 
 
-@pytest.mark.parametrize("case,t", [("cycle", 11.0), ("cycle", 23.0), ("cycle", 33.0), ("weight", 0.4)])
+def _plate(d):
+    """A rigid plate on the tube's top face (z = 2 mm) moving down by 0.5 mm over the path, beside
+    the inner pressure: at the deformed state of _mechanics the whole face is in contact."""
+    d["contact"] = {"surface": "top", "axis": "z", "gap_mm": 0.0, "penalty_MPa_per_mm": 100.0,
+                    "travel_mm": [[0.0, 0.0], [1.0, 0.5]]}
+    d["bc"] = [b for b in d["bc"] if b.get("surfaces") != ["bottom", "top"]] + [{"surfaces": ["bottom"], "fix": ["z"]}]
+
+
+EDITS = {"cycle": _cycle, "weight": _weight_only, "plate": _plate}
+
+
+@pytest.mark.parametrize("case,t", [("cycle", 11.0), ("cycle", 23.0), ("cycle", 33.0), ("weight", 0.4),
+                                    ("plate", 0.4)])
 def test_load_vector_is_dR_dt(case, t):
     """dR/dt (Mechanics.load_vector) against (R(t + h) - R(t)) / h at a deformed state, h = 0.1:
     every term is linear in its parameter, so the difference is exact to round-off on a segment.
     At the hold's start (t = 23) the left slope would be off by 100 %."""
-    mech = _mechanics(_cycle if case == "cycle" else _weight_only)
+    mech = _mechanics(EDITS[case])
     R = fem.form(mech.R)
     b0, b1 = (fpetsc.create_vector(R) for _ in range(2))
     h = 0.1  # inside every segment tested; the round-off of R (internal forces ~ 1e5 x the weight) is eps |R| / h
@@ -123,3 +135,53 @@ def test_gravity_ramp_bends_a_cantilever_as_beam_theory(tmp_path):
     assert -w[1] == pytest.approx(w_ref, rel=0.02)
     assert by_arc.steps[-1]["t"] == pytest.approx(1.0, rel=1e-12)
     assert by_arc.steps[-1]["tip_ux_mm"] == pytest.approx(w[1], rel=1e-6)
+
+
+def _uniaxial_nominal_stress(lam: float, mu: float, kappa: float) -> float:
+    """P_zz of the compressible neo-Hookean of the solver, W = mu/2 (J^-2/3 I1 - 3) +
+    kappa/4 (J^2 - 1 - 2 ln J), in uniaxial stretch lam with the lateral stretch m that leaves
+    the lateral faces free (dW/dm = 0, by bisection)."""
+    def dW(l1, l2, l3, i):  # dW/dlam_i
+        lams = (l1, l2, l3)
+        J, I1 = l1 * l2 * l3, l1 * l1 + l2 * l2 + l3 * l3
+        return mu / 2 * J ** (-2 / 3) * (2 * lams[i] - 2 / 3 * I1 / lams[i]) + kappa / 2 * (J - 1 / J) * J / lams[i]
+
+    lo, hi = 0.5, 2.0
+    for _ in range(200):
+        m = 0.5 * (lo + hi)
+        lo, hi = (m, hi) if dW(m, m, lam, 0) < 0 else (lo, m)
+    return dW(m, m, lam, 2)
+
+
+@pytest.mark.slow
+def test_a_moving_plate_compresses_a_short_tube_as_the_closed_form(tmp_path):
+    """The plate of [contact] as a load: a frictionless rigid plate moves 1 mm down onto a tube
+    10 mm high (r 10..20 mm, quarter, bottom held in z only), uniaxial compression to stretch 0.9.
+    Its contact force against A0 |P_zz(0.9)| of the same energy (the penetration, force / (k A0),
+    is 2e-6 of the travel at k = 1e4 MPa/mm), by load steps and by arc length with the plate's
+    travel as the continuation parameter (its load vector k H(g) d'(t) v_z, fem.loads.Contact).
+    Measured by load steps: 7.859166 N against 7.859194 N (-3.6e-6)."""
+    def edit(d):
+        d["geometry"]["height_mm"] = 10.0
+        d.pop("pressure")
+        d.pop("reference")
+        d["bc"] = [b for b in d["bc"] if b.get("surfaces") != ["bottom", "top"]]
+        d["bc"].append({"surfaces": ["bottom"], "fix": ["z"]})
+        d["contact"] = {"surface": "top", "axis": "z", "gap_mm": 0.0, "penalty_MPa_per_mm": 1e4,
+                        "travel_mm": [[0.0, 0.0], [1.0, 1.0]]}
+        d["qoi"] = [{"name": "plate_force_N", "kind": "contact", "surface": "top", "axes": "force"},
+                    {"name": "top_uz_mm", "kind": "mean_displacement", "surface": "top", "axes": "z"}]
+
+    import json
+
+    A0 = math.pi / 4 * (20.0 ** 2 - 10.0 ** 2)
+    exact = A0 * abs(_uniaxial_nominal_stress(0.9, 0.1, 10.0))
+    for strategy in ("load", "arc_length"):
+        def with_strategy(d, strategy=strategy):
+            edit(d)
+            d["solver"] = {"continuation": strategy}
+        summary = run(variant("tube_neohooke", with_strategy), tmp_path, strategy)
+        assert summary.ok, summary.message
+        last = json.loads((summary.folder / "history.json").read_text())["steps"][-1]
+        assert last["top_uz_mm"] == pytest.approx(-1.0, abs=1e-4)
+        assert last["plate_force_N"] == pytest.approx(exact, rel=1e-4), (strategy, last["plate_force_N"], exact)
