@@ -10,7 +10,7 @@
 
 ``make test`` runs the six verification cases and the A15 and A10 cuff chambers;
 ``SPA_ALL_CASES=1`` (``make test-cases``) runs all of them (the twelve bending cases take 80-240 s
-each, the A10 Model A and B cuffs, regularized, ALL_A10_CUFF_TIME).
+each, the A10 Model A and B cuffs, regularized, 50-63 min each).
 """
 
 import os
@@ -72,9 +72,11 @@ def test_case_runs_unchanged(case, tmp_path):
     value = key_number(case, rec["history"])
     assert value == pytest.approx(record["value"], rel=record["rel_tol"]), (record["quantity"], record["how"])
     if record["how"] == "max" and "stabilization_viscosity_MPa_s" in rec["history"][0]:
-        # a viscously regularized path (the A10 cuff): its key state must be an elastic
-        # equilibrium, settled without viscosity, not a state the viscosity holds
-        top = max(rec["history"], key=lambda s: s[record["quantity"]])
-        assert top["stabilization_viscosity_MPa_s"] == 0.0 and top["stabilization_force_ratio"] == 0.0, top
+        # a viscously regularized path (the A10 cuff): its key number must be that of an elastic
+        # equilibrium, a state settled without viscosity, not one the viscosity holds (Model A's
+        # largest state is viscous, 6e-7 above the one settled at the end of the hold)
+        settled = [s[record["quantity"]] for s in rec["history"]
+                   if s["stabilization_viscosity_MPa_s"] == 0.0 and s["stabilization_force_ratio"] == 0.0]
+        assert max(settled) == pytest.approx(value, rel=record["rel_tol"])
     if "error_rel" in record:
         assert error_rel(rec["history"]) <= 1.1 * record["error_rel"] + 1e-12
