@@ -31,7 +31,7 @@ case: setup
 	$(PYTHON) -m fem run cases/$(CASE).toml --fidelity $(FIDELITY)
 
 test: setup
-	$(PYTHON) -m pytest -q tests
+	$(PYTHON) -m pytest -q --durations=25 tests
 
 test-fast: setup
 	$(PYTHON) -m pytest -q -m "not slow and not mpi" tests

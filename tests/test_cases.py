@@ -8,7 +8,7 @@
   incomplete must still end incomplete with the same message.  A verification case's error
   against its exact 1D reference must stay within 10 % of the recorded one.
 
-``make test`` runs the six verification cases and the A15 and A10 cuff chambers;
+``make test`` runs the six verification cases and the A10 cuff chamber;
 ``SPA_ALL_CASES=1`` (``make test-cases``) runs all of them (the twelve bending cases take 80-240 s
 each, the A10 Model A and B cuffs, regularized, 50-63 min each).
 """
@@ -23,11 +23,11 @@ from studies.cases import CASES, cheapest_fidelity, error_rel, key_number, shipp
 from conftest import ROOT
 
 RECORDS = tomllib.loads((ROOT / "tests" / "case_records.toml").read_text())
-# The shipped bending cases (80-240 s each) run under SPA_ALL_CASES only: tests/test_actuator.py
-# covers the actuator on coarse variants, and the A10 chamber's regularized cycle (about 3 min)
-# took the bending record's place in the 30-minute budget of make test.
+# The shipped bending cases (80-240 s each) and the A15 chamber (70 s) run under SPA_ALL_CASES
+# only: tests/test_actuator.py and tests/test_cuff.py cover them on variants, and the A10
+# chamber's regularized cycle (3-6 min) took their place in the 30-minute budget of make test.
 IN_MAKE_TEST = ["tube_neohooke", "tube_yeoh", "tube_fiber", "sphere_neohooke", "sphere_volume",
-                "sphere_pressure_limit", "cuff/chamber_a15", "cuff/chamber_a10"]
+                "sphere_pressure_limit", "cuff/chamber_a10"]
 ALL = os.environ.get("SPA_ALL_CASES") == "1"
 
 
