@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff leg cases design buckling locking scaling pareto lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff leg cases design buckling locking strategies scaling pareto lint clean
 
 setup: .venv/.setup-done
 
@@ -94,6 +94,12 @@ buckling: setup
 locking: setup
 	$(PYTHON) -m studies.sweep studies/specs/locking.toml --workers $(NP)
 	$(PYTHON) -m studies.sweep studies/specs/locking_mixed.toml --workers $(NP)
+
+# What each solution strategy (arc length, volume control, the viscous regularization, the
+# eigenvalue monitor) costs against plain load stepping on the same scene, one invocation:
+# results/strategies/summary.json, summary.md (about 15 min; docs/stability.md).
+strategies: setup
+	$(PYTHON) -m studies.strategies
 
 # The linear solvers against problem size and ranks (MUMPS and GAMG; tube, actuator, cuff chamber),
 # the crossover, memory per DOF and the projections to a converged cuff and a 1e7-DOF actuator:

@@ -268,16 +268,22 @@ class Fiber:
         w = self.E_MPa / 8.0 * (I4 - 1) ** 2
         if not self.tension_only:
             return w
-        compressed = 0.0 if slack is None else slack * w
         d = self.toe_I4
         if d == 0.0:
+            compressed = 0.0 if slack is None else slack * w
             return ufl.conditional(ufl.ge(I4, 1.0 - 1e-12), w, compressed)
-        # with a toe the reference state (x = 0 exactly) takes the compressed branch: the first
-        # step's slack continuation then starts from the fibers' full stiffness, as without one
         x = I4 - 1.0
         toe = self.E_MPa * x ** 3 / (24.0 * d)
         taut = self.E_MPa / 8.0 * x ** 2 - self.E_MPa / 8.0 * d * x + self.E_MPa / 24.0 * d ** 2
-        return ufl.conditional(ufl.ge(x, d), taut, ufl.conditional(ufl.gt(x, 0.0), toe, compressed))
+        law = ufl.conditional(ufl.ge(x, d), taut, ufl.conditional(ufl.gt(x, 0.0), toe, 0.0))
+        if slack is None:
+            return law
+        # The first step's slack continuation blends the whole law, s w + (1 - s) W_toe: at s = 1
+        # the threads are linear in tension and compression alike (a smooth first solve), at
+        # s = 0 the toe law exactly.  (Blending only the compressed branch, as the sharp law's
+        # line above does, would leave at s = 1 a tangent that jumps from E/4 to the toe's 0 at
+        # x = 0: the full model of DS20 8-10-16 then failed its first step down to dt_min.)
+        return slack * w + (1.0 - slack) * law
 
     def dpsi_np(self, I4: np.ndarray) -> np.ndarray:
         x = np.asarray(I4, dtype=float) - 1.0
