@@ -227,8 +227,9 @@ def test_newton_converges_at_a_1e5_stiffness_contrast(tmp_path):
     with a toe (toe_I4 = 0.01: the threads straighten over 0.5 % strain) Newton converges to
     20 kPa.  The threads are then nearly inextensible, as the shipped 37 MPa (1850 mu0) surrogate
     already is: the tip angle agrees with that surrogate's (same toe) within 3 %.  Measured:
-    82.83 against 83.93 deg (-1.31 %), at twice the cost (577 Newton iterations in 61 steps
-    against 288 in 30)."""
+    82.81 against 83.93 deg (-1.34 %), at 1.8x the cost (575 Newton iterations in 61 steps
+    against 311 in 40; with the earlier slack continuation, which blended only the compressed
+    branch, 82.83 deg, 577 in 61 against 288 in 30)."""
     stiff = run(coarse("8-10-16_ecoflex_0030_free", 20.0, edit=_threads(2000.0, 0.01)), tmp_path, "stiff")
     soft = run(coarse("8-10-16_ecoflex_0030_free", 20.0, edit=_threads(37.0, 0.01)), tmp_path, "soft")
     assert stiff.status == soft.status == "completed", (stiff.message, soft.message)
