@@ -270,19 +270,20 @@ class Fiber:
             return w
         d = self.toe_I4
         if d == 0.0:
-            compressed = 0.0 if slack is None else slack * w
-            return ufl.conditional(ufl.ge(I4, 1.0 - 1e-12), w, compressed)
-        x = I4 - 1.0
-        toe = self.E_MPa * x ** 3 / (24.0 * d)
-        taut = self.E_MPa / 8.0 * x ** 2 - self.E_MPa / 8.0 * d * x + self.E_MPa / 24.0 * d ** 2
-        law = ufl.conditional(ufl.ge(x, d), taut, ufl.conditional(ufl.gt(x, 0.0), toe, 0.0))
+            law = ufl.conditional(ufl.ge(I4, 1.0 - 1e-12), w, 0.0)
+        else:
+            x = I4 - 1.0
+            toe = self.E_MPa * x ** 3 / (24.0 * d)
+            taut = self.E_MPa / 8.0 * x ** 2 - self.E_MPa / 8.0 * d * x + self.E_MPa / 24.0 * d ** 2
+            law = ufl.conditional(ufl.ge(x, d), taut, ufl.conditional(ufl.gt(x, 0.0), toe, 0.0))
         if slack is None:
             return law
-        # The first step's slack continuation blends the whole law, s w + (1 - s) W_toe: at s = 1
-        # the threads are linear in tension and compression alike (a smooth first solve), at
-        # s = 0 the toe law exactly.  (Blending only the compressed branch, as the sharp law's
-        # line above does, would leave at s = 1 a tangent that jumps from E/4 to the toe's 0 at
-        # x = 0: the full model of DS20 8-10-16 then failed its first step down to dt_min.)
+        # The first step's slack continuation blends the whole law with the linear thread,
+        # s w + (1 - s) W: at s = 1 the threads are linear in tension and compression alike (a
+        # smooth first solve), at s = 0 the tension-only law exactly.  For the sharp law this is
+        # w in tension and s w in compression; with a toe, blending only the compressed branch
+        # would leave at s = 1 a tangent that jumps from E/4 to the toe's 0 at x = 0 (the full
+        # model of DS20 8-10-16 then failed its first step down to dt_min).
         return slack * w + (1.0 - slack) * law
 
     def dpsi_np(self, I4: np.ndarray) -> np.ndarray:

@@ -112,18 +112,20 @@ def test_fiber_toe_is_c1_in_stress_and_approaches_the_sharp_law():
         assert sharp.dpsi_np(1 + x) - toe.dpsi_np(1 + x) == pytest.approx(E * d / 8, rel=1e-9)
 
 
+@pytest.mark.parametrize("d", [0.0, 1e-3])
 @pytest.mark.parametrize("I4", [0.98, 1.0, 1.0004, 1.0011, 1.05])
-def test_slack_continuation_blends_the_whole_toe_law(I4):
+def test_slack_continuation_blends_the_whole_toe_law(I4, d):
     """A toe family in the first step's slack continuation is s w + (1 - s) W_toe: at s = 1 the
     linear thread E/8 (I4 - 1)^2 on both sides of I4 = 1 (no jump in the tangent at the
     reference state, where the continuation starts), at s = 0 the toe law exactly (the recorded
-    states), at s = 1/2 their mean."""
+    states), at s = 1/2 their mean; d = 0, the sharp law, is s w in compression and w in tension."""
     m = mesh.create_unit_cube(MPI.COMM_SELF, 1, 1, 1)
-    E, d = 100.0, 1e-3
+    E = 100.0
     i4, s = fem.Constant(m, PETSc.ScalarType(I4)), fem.Constant(m, PETSc.ScalarType(0.0))
     expr = fem.Expression(Fiber(E_MPa=E, toe_I4=d).psi(i4, s), np.array([[0.25, 0.25, 0.25]]))
     x = I4 - 1.0
-    toe = 0.0 if x <= 0 else E * x ** 3 / (24 * d) if x < d else E / 8 * x ** 2 - E / 8 * d * x + E / 24 * d ** 2
+    toe = 0.0 if x < 0 or (x == 0 and d > 0) else E * x ** 3 / (24 * d) if x < d else \
+        E / 8 * x ** 2 - E / 8 * d * x + E / 24 * d ** 2
     for sv, ref in ((1.0, E / 8 * x ** 2), (0.0, toe), (0.5, 0.5 * (E / 8 * x ** 2 + toe))):
         s.value = sv
         assert float(expr.eval(np.array([0], dtype=np.int32)).ravel()[0]) == pytest.approx(ref, rel=1e-12, abs=1e-18)
