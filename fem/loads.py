@@ -178,6 +178,7 @@ class Contact:
     plane: fem.Constant  # the plane at the path's t
     rate: fem.Constant  # d'(t)
     penetration: Any
+    residual: ufl.Form  # k <g>_+ v_axis dA
     pressure: Any  # k <g>_+, the penalty traction per reference area (MPa)
     ds: ufl.Measure
     deformed_area: Any  # |J F^-T N|, da / dA

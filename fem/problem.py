@@ -41,6 +41,10 @@ from .loads import (
     follower_pressure,
 )
 
+# a point within this of a rigid plane (mm, the coordinates' round-off) touches it: there the
+# penalty's tangent and a moving plate's load vector are taken from the right (fem.loads.Contact)
+TOUCH_MM = 1e-9
+
 
 @dataclass
 class Mechanics:
@@ -305,18 +309,20 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         # along -axis; its second variation k H(g) is the tangent (exact for Newton).
         g_pos = ufl.conditional(ufl.gt(g, 0.0), g, 0.0)
         Pi_c = 0.5 * cs.penalty_MPa_per_mm * g_pos ** 2 * ds(fid)
-        R = R + ufl.derivative(Pi_c, u, v)
+        R_c = ufl.derivative(Pi_c, u, v)
+        R = R + R_c
         n = deformed_area_normal(F, N)
         # the travel's slope from the right: a plate moving in also presses where it just touches
         # (g = 0, to the round-off of the coordinates)
-        touching = ufl.conditional(ufl.ge(g, -1e-9), 1.0, 0.0)
+        touching = ufl.conditional(ufl.ge(g, -TOUCH_MM), 1.0, 0.0)
         travel_vector = cs.penalty_MPa_per_mm * touching * rate * v[axis] * ds(fid)
-        contact = Contact(cs, axis, plane0, plane, rate, g, cs.penalty_MPa_per_mm * g_pos, ds(fid),
+        contact = Contact(cs, axis, plane0, plane, rate, g, R_c, cs.penalty_MPa_per_mm * g_pos, ds(fid),
                           ufl.sqrt(ufl.dot(n, n)), travel_vector)
         loads.loads.append(contact)
     stabilization = None
     if scene.solver.stabilization_viscosity_MPa_s > 0.0:
-        applied = [ld.residual for ld in loads.loads if isinstance(ld, (FollowerPressure, Gravity))]
+        # the applied loads the viscous force is measured against (a moving plate may be the only one)
+        applied = [ld.residual for ld in loads.loads if isinstance(ld, (FollowerPressure, Gravity, Contact))]
         stabilization = ViscousStabilization.on(scene.solver.stabilization_viscosity_MPa_s, u, v,
                                                 ufl.Measure("dx", domain=mesh, metadata=md),
                                                 sum(applied[1:], applied[0]))
@@ -328,7 +334,8 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         # penalty's tangent k H(g) is taken from the right, k, as the travel's load vector is:
         # a plate moving in presses there, and the reference state of a plate that starts in
         # touch then has the plate's stiffness (arc length's first predictor needs it)
-        touch = ufl.conditional(ufl.And(ufl.ge(contact.penetration, -1e-9), ufl.le(contact.penetration, 0.0)), 1.0, 0.0)
+        g = contact.penetration
+        touch = ufl.conditional(ufl.And(ufl.ge(g, -TOUCH_MM), ufl.le(g, 0.0)), 1.0, 0.0)
         du = ufl.split(d_state)[0] if mixed else d_state
         dR = dR + scene.contact.penalty_MPa_per_mm * touch * du[contact.axis] * v[contact.axis] * contact.ds
 

@@ -159,8 +159,9 @@ def test_a_moving_plate_compresses_a_short_tube_as_the_closed_form(tmp_path):
     10 mm high (r 10..20 mm, quarter, bottom held in z only), uniaxial compression to stretch 0.9.
     Its contact force against A0 |P_zz(0.9)| of the same energy (the penetration, force / (k A0),
     is 2e-6 of the travel at k = 1e4 MPa/mm), by load steps and by arc length with the plate's
-    travel as the continuation parameter (its load vector k H(g) d'(t) v_z, fem.loads.Contact).
-    Measured by load steps: 7.859166 N against 7.859194 N (-3.6e-6)."""
+    travel as the continuation parameter (its load vector k H(g) d'(t) v_z, fem.loads.Contact),
+    and by load steps with the viscous regularization armed.  Measured by load steps:
+    7.859166 N against 7.859194 N (-3.6e-6)."""
     def edit(d):
         d["geometry"]["height_mm"] = 10.0
         d.pop("pressure")
@@ -176,10 +177,13 @@ def test_a_moving_plate_compresses_a_short_tube_as_the_closed_form(tmp_path):
 
     A0 = math.pi / 4 * (20.0 ** 2 - 10.0 ** 2)
     exact = A0 * abs(_uniaxial_nominal_stress(0.9, 0.1, 10.0))
-    for strategy in ("load", "arc_length"):
+    # "viscous": load steps with the viscous regularization armed; the plate is the only load its
+    # force ratio can be measured against (before, that scene failed in its set-up)
+    for strategy in ("load", "arc_length", "viscous"):
         def with_strategy(d, strategy=strategy):
             edit(d)
-            d["solver"] = {"continuation": strategy}
+            d["solver"] = ({"stabilization_viscosity_MPa_s": 1e-2} if strategy == "viscous"
+                           else {"continuation": strategy})
         summary = run(variant("tube_neohooke", with_strategy), tmp_path, strategy)
         assert summary.ok, summary.message
         last = json.loads((summary.folder / "history.json").read_text())["steps"][-1]
