@@ -102,6 +102,10 @@ def run_comparison(c: Comparison, out: Path) -> dict[str, Any]:
             "quantity": c.quantity, "how": c.how, "runs": rows}
 
 
+def _fmt(x: float | None, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
 def table(results: list[dict[str, Any]]) -> str:
     lines = ["| scene | strategy | status | steps | Newton its | solve (s) | its / baseline | solve / baseline "
              "| end | key quantity |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -110,10 +114,10 @@ def table(results: list[dict[str, Any]]) -> str:
         for r in res["runs"]:
             end = ", ".join(f"{k} {v:.6g}" for k, v in r["end"].items())
             end += f" | {key} {r[key]:.6g}" if r[key] is not None else " | -"
-            fmt = (lambda x, f: "-" if x is None else format(x, f))  # noqa: E731
             lines.append(f"| {res['comparison']} ({res['fidelity']}) | {r['strategy']} | {r['status']} | "
-                         f"{fmt(r['steps'], 'd')} | {fmt(r['newton_iterations'], 'd')} | {fmt(r['solve_s'], '.1f')} | "
-                         f"{fmt(r['iterations_ratio'], '.2f')} | {fmt(r['solve_time_ratio'], '.2f')} | {end} |")
+                         f"{_fmt(r['steps'], 'd')} | {_fmt(r['newton_iterations'], 'd')} | "
+                         f"{_fmt(r['solve_s'], '.1f')} | "
+                         f"{_fmt(r['iterations_ratio'], '.2f')} | {_fmt(r['solve_time_ratio'], '.2f')} | {end} |")
     return "\n".join(lines) + "\n"
 
 
