@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff leg cases design buckling locking strategies scaling pareto lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff leg cases design buckling locking strategies scaling pareto presets lint clean
 
 setup: .venv/.setup-done
 
@@ -39,9 +39,10 @@ test-fast: setup
 test-mpi: setup
 	$(PYTHON) -m pytest -q -m mpi tests
 
-# Every shipped case unchanged at its cheapest fidelity against tests/case_records.toml (~30 min).
+# Every shipped case unchanged at its cheapest fidelity against tests/case_records.toml (~30 min),
+# and the hexahedra's convergence test (~4 min).
 test-cases: setup
-	SPA_ALL_CASES=1 $(PYTHON) -m pytest -q tests/test_cases.py
+	SPA_ALL_CASES=1 $(PYTHON) -m pytest -q tests/test_cases.py tests/test_hexahedra.py
 
 bench: setup
 	$(PYTHON) -m fem.bench --np $(NP)
@@ -112,6 +113,12 @@ scaling: setup
 # results/pareto/<family>.json, <family>.png, summary.md (docs/fidelity.md).
 pareto: setup
 	$(PYTHON) -m studies.pareto --np $(NP)
+
+# The bending scenes' solver (no chord steps, the tangent predictor, Newton rtol 1e-6) against the
+# one before it, on all twelve bending cases in one invocation: results/pareto/bending_presets.md
+# (about 30 min; docs/fidelity.md).
+presets: setup
+	$(PYTHON) -m studies.presets --np $(NP)
 
 # Every shipped case unchanged at its cheapest fidelity, one key number each: results/cases/.
 cases: setup

@@ -57,7 +57,7 @@ def tangent_check_scene(scene_path: Path, fidelity: str | None, load: float) -> 
     scene = load_scene(scene_path)
     fid = scene.fidelity(fidelity)
     mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
-                                     refine=fid.refine)
+                                     refine=fid.refine, cell=fid.cell)
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags)
     mech.set_load(load * scene.t_end)
     # A smooth finite-strain state (stretch ~10 %, shear, twist) so every term is active.

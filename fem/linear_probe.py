@@ -65,7 +65,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     materials = {name: resolve_material(name, m) for name, m in scene.materials.items()}
     t0 = time.perf_counter()
     mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order, comm,
-                                     refine=fid.refine)
+                                     refine=fid.refine, cell=fid.cell)
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
     mech.set_load(load)
     t_mesh = time.perf_counter()

@@ -16,7 +16,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import basix
 import numpy as np
 import ufl
 from dolfinx import fem
@@ -28,6 +27,7 @@ from scenes import SolverSpec
 
 from .errors import SceneError
 from .petsc_options import available_memory_MiB, base_petsc_options, choose_linear, unused_petsc_options
+from .quadrature import points as quadrature_points
 
 _SOLVER_COUNT = [0]
 
@@ -379,7 +379,7 @@ class MinDetF:
         """``u`` the Newton unknown; ``disp`` its displacement (a UFL expression of u, e.g. the
         u-part of a mixed state), u itself by default."""
         mesh = u.function_space.mesh
-        pts, _ = basix.make_quadrature(basix.CellType.tetrahedron, degree)
+        pts = quadrature_points(mesh, degree)
         self.expr = fem.Expression(ufl.det(ufl.Identity(3) + ufl.grad(u if disp is None else disp)), pts)
         self.cells = np.arange(mesh.topology.index_map(3).size_local, dtype=np.int32)
         self.comm = mesh.comm

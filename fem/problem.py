@@ -93,13 +93,15 @@ class Mechanics:
 
     @property
     def element(self) -> str:
-        """The element as the run's header and sidecar name it: P2, or P2-P1 mixed (naming the
-        regions that keep the displacement formulation on the mixed space)."""
+        """The element as the run's header and sidecar name it: P2 (tetrahedra) or Q2 (hexahedra),
+        or P2-P1 mixed (naming the regions that keep the displacement formulation on the mixed
+        space)."""
+        k = "Q" if self.fidelity.cell == "hexahedron" else "P"
         if not self.mixed:
-            return f"P{self.fidelity.degree}"
+            return f"{k}{self.fidelity.degree}"
         plain = [n for n, m in self.scene.materials.items()
                  if (m.formulation or self.fidelity.formulation) == "displacement"]
-        return f"P{self.fidelity.degree}-P1 mixed" + (f" ({', '.join(plain)}: displacement)" if plain else "")
+        return f"{k}{self.fidelity.degree}-{k}1 mixed" + (f" ({', '.join(plain)}: displacement)" if plain else "")
 
     def sync(self) -> None:
         """Copy the displacement of the mixed state into u (nothing to do otherwise)."""

@@ -19,6 +19,7 @@ from scenes import COMPONENTS, PRESSURE_UNITS_TO_MPA, QoISpec
 
 from .errors import SceneError
 from .problem import Mechanics, cavity_volume_form, deformed_area_normal, surface_nodes
+from .quadrature import points as quadrature_points
 
 
 def _surface(mech: Mechanics, spec: QoISpec, where: str) -> int:
@@ -190,10 +191,8 @@ def _max_principal_strain(mech: Mechanics, spec: QoISpec, where: str) -> Callabl
     """Largest principal nominal strain lambda_max - 1 (-) over the quadrature points of the
     cells of ``regions`` (all regions if none): lambda_max^2 is the largest eigenvalue of
     C = F^T F.  A durability measure: silicones tear at a few hundred percent."""
-    import basix
-
     names = spec.regions or tuple(mech.cell_names)
-    pts, _ = basix.make_quadrature(basix.CellType.tetrahedron, mech.fidelity.quadrature_degree)
+    pts = quadrature_points(mech.mesh, mech.fidelity.quadrature_degree)
     expr = fem.Expression(mech.F.T * mech.F, pts)
     n_owned = mech.mesh.topology.index_map(3).size_local
     cells = np.concatenate([mech.cell_tags.find(mech.cell_names[r]) for r in names])

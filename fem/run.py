@@ -90,7 +90,7 @@ def run_scene(
     try:
         mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
                                          comm, say=None if quiet else (lambda m: _say(comm, False, m)),
-                                         refine=fid.refine)
+                                         refine=fid.refine, cell=fid.cell)
     except GeometryError as exc:  # name the fidelity whose mesh size it is
         raise GeometryError(str(exc).replace("fidelity.", f"scene.fidelity.{fid_name}.", 1)) from None
     t_mesh = time.perf_counter()

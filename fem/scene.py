@@ -46,7 +46,11 @@ def check_scene(scene: Scene) -> Scene:
     geo = _check_geometry(scene.geometry_builder, scene.geometry)
     scene = dataclasses.replace(scene, geometry=geo)
     for name, fid in scene.fidelities.items():
-        _check_quadrature(f"scene.fidelity.{name}.quadrature_degree", fid.quadrature_degree)
+        _check_quadrature(f"scene.fidelity.{name}.quadrature_degree", fid.quadrature_degree, fid.cell)
+        b = geometry_builder(scene.geometry_builder)
+        if fid.cell == "hexahedron" and not (b.takes_mesh_size and b.map_nodes is None):
+            fail(f"scene.fidelity.{name}.cell", f"'hexahedron': geometry '{scene.geometry_builder}' is not a grid of "
+                                                "boxes; hexahedra are for the structured builders (actuator, cuff)")
     _check_names(scene, builder_names(scene))
     for region, spec in scene.materials.items():
         resolve_material(region, spec)
@@ -88,15 +92,15 @@ def _check_geometry(bname: str, table: dict[str, Any]) -> dict[str, Any]:
     return geo
 
 
-def _check_quadrature(where: str, degree: int) -> None:
+def _check_quadrature(where: str, degree: int, cell: str = "tetrahedron") -> None:
     import basix
 
-    _, weights = basix.make_quadrature(basix.CellType.tetrahedron, degree)
+    _, weights = basix.make_quadrature(getattr(basix.CellType, cell), degree)
     if weights.min() < 0:
         # basix 0.5's degree-3 rule is Keast's 5-point rule, weight -2/15 at the centroid:
         # the discrete energy is then no longer a positive sum, and Newton fails on it
         # (measured: the bending actuator's first 2.5 kPa step never converged).
-        fail(where, f"{degree}: this tetrahedron rule has a negative weight, which makes the discrete energy "
+        fail(where, f"{degree}: this {cell} rule has a negative weight, which makes the discrete energy "
                     "indefinite; use 2 or 4")
 
 

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import math
 
-import basix
 import numpy as np
 import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
 from .problem import Mechanics
+from .quadrature import points as quadrature_points
 
 
 class I1barRange:
@@ -32,7 +32,7 @@ class I1barRange:
         self.cells: dict[str, np.ndarray] = {}
         if not self.onset:
             return
-        pts, _ = basix.make_quadrature(basix.CellType.tetrahedron, degree)
+        pts = quadrature_points(mech.mesh, degree)
         F = ufl.Identity(3) + ufl.grad(mech.u)
         I1bar = ufl.det(F) ** (-2.0 / 3.0) * ufl.tr(F.T * F)
         self.expr = fem.Expression(I1bar - 3.0, pts)

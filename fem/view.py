@@ -42,16 +42,19 @@ def write_final_state(path: Path, u, region, comm: MPI.Comm, name: str = VTU) ->
         return None
     import meshio
 
-    # VTK connectivity of a P2 tet lists its 10 nodes in VTK order: meshio's tetra10.
+    # VTK connectivity of a P2 tet lists its 10 nodes in VTK order: meshio's tetra10.  A Q2
+    # hexahedron's 27 are VTK's Lagrange order, not meshio's hexahedron27: its 8 corners (first
+    # in both) are kept, which draws the straight-sided cell exactly.
     npe = int(topo[0])
+    keep = {4: 4, 10: 10, 8: 8, 27: 8}[npe]
     cells, points, ulist, regions, offset = [], [], [], [], 0
     for topo_r, x_r, d_r, reg_r in gathered:
-        cells.append(topo_r.reshape(-1, npe + 1)[:, 1:] + offset)
+        cells.append(topo_r.reshape(-1, npe + 1)[:, 1:1 + keep] + offset)
         points.append(x_r)
         ulist.append(d_r)
         regions.append(reg_r)
         offset += len(x_r)
-    kind = {4: "tetra", 10: "tetra10"}[npe]
+    kind = {4: "tetra", 10: "tetra10", 8: "hexahedron"}[keep]
     # nodes on a partition boundary come from every rank that has them: merge them, so the
     # body is one connected mesh (no seams in the outline)
     pts = np.concatenate(points)

@@ -28,7 +28,7 @@ class Tags:
     cells: dict[str, int]
     facets: dict[str, int]
     lines: dict[str, dict[str, float]] = field(default_factory=dict)
-    cells_expected: int = 0  # a structured builder's exact tetrahedron count, known before meshing
+    cells_expected: int = 0  # a structured builder's exact tetrahedron count (6 per grid box), known before meshing
 
 
 @dataclass(frozen=True)
@@ -121,10 +121,20 @@ def expected_cells(tags: Tags, gmsh: Any, mesh_size_mm: float) -> int:
     return int(UNSTRUCTURED_CELLS_PER_H3 * volume / mesh_size_mm ** 3)
 
 
+CELLS = ("tetrahedron", "hexahedron")
+
+
 def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int, gmsh: Any,
-              say: Callable[[str], None] | None = None, refine: int = 1) -> Tags:
+              say: Callable[[str], None] | None = None, refine: int = 1, cell: str = "tetrahedron") -> Tags:
     tags = b.build(**dims, mesh_size_mm=mesh_size_mm, refine=refine) if b.takes_mesh_size else b.build(**dims)
     cells = expected_cells(tags, gmsh, mesh_size_mm)
+    if cell == "hexahedron":
+        # Every volume of a structured builder is a transfinite grid box: with its surfaces
+        # recombined into quadrangles, Gmsh meshes it into the grid's hexahedra (one per cell of
+        # the grid, not six tetrahedra).
+        for _, s in gmsh.model.getEntities(2):
+            gmsh.model.mesh.setRecombine(2, s)
+        cells //= 6
     need, have = cells * GMSH_BYTES_PER_CELL, physical_memory_bytes()
     if need > 0.5 * have:  # refuse before Gmsh allocates it (and the machine starts to swap)
         raise GeometryError(f"fidelity.mesh_size_mm = {mesh_size_mm}: about {cells:.3g} cells, "
@@ -180,11 +190,23 @@ def _check_tags(b: Builder, dims: dict[str, Any], tags: Tags, gmsh: Any) -> None
                                 f"{sorted(names)} (a builder bug)")
 
 
+def check_cell(b: Builder, cell: str, order: int) -> None:
+    """Hexahedra are the grid boxes of a structured builder, straight-sided."""
+    if cell not in CELLS:
+        raise GeometryError(f"fidelity.cell = {cell!r}: must be one of {', '.join(CELLS)}")
+    if cell == "hexahedron" and not (b.takes_mesh_size and b.map_nodes is None):
+        raise GeometryError(f"fidelity.cell = 'hexahedron': geometry '{b.name}' is not a grid of boxes; hexahedra "
+                            "are for the structured builders (actuator, cuff)")
+    if cell == "hexahedron" and order != 1:
+        raise GeometryError(f"fidelity.geometry_order = {order}: hexahedra are straight-sided grid boxes, give 1")
+
+
 def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, comm: MPI.Comm = MPI.COMM_WORLD,
-                say: Callable[[str], None] | None = None, refine: int = 1):
+                say: Callable[[str], None] | None = None, refine: int = 1, cell: str = "tetrahedron"):
     """Mesh builder ``name`` on rank 0 and distribute it: (mesh, cell_tags, facet_tags, Tags).
     ``say`` (rank 0) hears what is being meshed and its expected size.  ``refine`` multiplies
-    every division of a structured builder (nested refinement, thin layers included)."""
+    every division of a structured builder (nested refinement, thin layers included); ``cell``
+    "hexahedron" meshes a structured builder's grid boxes as hexahedra."""
     from dolfinx.io import gmshio
 
     b = builder(name)
@@ -194,12 +216,13 @@ def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int
     if refine != 1 and not b.takes_mesh_size:
         raise GeometryError(f"fidelity.refine = {refine}: geometry '{name}' is meshed unstructured; refine applies "
                             "to the structured builders (actuator, cuff); give a smaller mesh_size_mm")
+    check_cell(b, cell, order)
     tags: Tags | None = None
     error: str | None = None
     if comm.rank == 0:
         with gmsh_session(name) as gmsh:
             try:
-                tags = _generate(b, dims, mesh_size_mm, order, gmsh, say, refine)
+                tags = _generate(b, dims, mesh_size_mm, order, gmsh, say, refine, cell)
                 _check_tags(b, dims, tags, gmsh)
             except GeometryError as exc:
                 error = str(exc)
@@ -215,7 +238,7 @@ def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int
     if error is not None:
         raise GeometryError(error)
     tags = comm.bcast(tags, root=0)
-    if order > 1:
+    if order > 1:  # tetrahedra (hexahedra are straight-sided)
         folded, total = folded_cells(mesh)
         if folded:
             raise GeometryError(f"fidelity.mesh_size_mm = {mesh_size_mm}: {folded} of {total} cells of the "
@@ -249,13 +272,16 @@ def folded_cells(mesh: Any) -> tuple[int, int]:
 
 
 def write_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int, path: Path, fmt: str,
-               refine: int = 1) -> Tags:
+               refine: int = 1, cell: str = "tetrahedron") -> Tags:
     """Write the builder's mesh with its region and facet tags: msh (Gmsh), vtu or inp via meshio."""
     b = builder(name)
     b.validate(**dims)
+    check_cell(b, cell, order)
+    if fmt == "inp" and cell != "tetrahedron":
+        raise GeometryError(f"fidelity.cell = {cell!r}: the CalculiX deck is written for tetrahedra (C3D4 / C3D10)")
     path.parent.mkdir(parents=True, exist_ok=True)
     with gmsh_session(name) as gmsh:
-        tags = _generate(b, dims, mesh_size_mm, order, gmsh, refine=refine)
+        tags = _generate(b, dims, mesh_size_mm, order, gmsh, refine=refine, cell=cell)
         _check_tags(b, dims, tags, gmsh)
         msh = path.with_suffix(".msh")
         gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)

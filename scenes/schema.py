@@ -66,6 +66,10 @@ class Fidelity:
     # Newton's relative residual tolerance for this fidelity (0: the scene's solver.rtol).  A
     # coarse mesh's discretization error is orders above what rtol = 1e-9 buys (docs/fidelity.md).
     newton_rtol: float = 0.0
+    # The cell of the mesh: "tetrahedron" (six per grid box of a structured builder), or
+    # "hexahedron" (the grid boxes themselves; the structured builders only, straight-sided):
+    # degree 2 is then the 27-node Lagrange Q2, with Gauss-Jacobi quadrature (positive weights).
+    cell: str = "tetrahedron"
 
     def check(self, where: str) -> None:
         positive(f"{where}.mesh_size_mm", self.mesh_size_mm)
@@ -83,6 +87,11 @@ class Fidelity:
             fail(f"{where}.quadrature_degree", f"{self.quadrature_degree} must be in 1..8")
         if self.geometry_order not in (1, 2):
             fail(f"{where}.geometry_order", f"{self.geometry_order} must be 1 or 2")
+        if self.cell not in ("tetrahedron", "hexahedron"):
+            fail(f"{where}.cell", f"'{self.cell}' must be 'tetrahedron' or 'hexahedron'")
+        if self.cell == "hexahedron" and self.geometry_order != 1:
+            fail(f"{where}.geometry_order", f"{self.geometry_order}: hexahedra are built on the straight-sided grid "
+                                            "boxes of a structured builder, give geometry_order = 1")
         for name in ("dt_initial", "dt_min", "dt_max"):
             positive(f"{where}.{name}", getattr(self, name))
         if not self.dt_min <= self.dt_initial <= self.dt_max:

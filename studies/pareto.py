@@ -36,6 +36,7 @@ import statistics
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from fnmatch import fnmatch
 from pathlib import Path
 from typing import Any
 
@@ -136,6 +137,7 @@ class OrderStudy:
     key: str
     qois: Callable[[list[dict[str, Any]]], dict[str, float | None]]
     name: str = "order"
+    fidelity: dict[str, Any] = field(default_factory=dict)  # keys its levels add to the family's grid
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,9 @@ class Family:
     levels: tuple[int, ...] = (1, 2, 3)
     order_study: OrderStudy | None = None
     why_levels: str = ""  # why a family stops at two levels (measured cost of the third)
+    # the order study again on another discretization (Q2 hexahedra): its own order and limit,
+    # reported beside the order study's (two discretizations of one problem must share the limit)
+    cross_checks: tuple[OrderStudy, ...] = ()
 
 
 # Today's solver settings of the bending scenes (before this study) and the measured better ones:
@@ -163,6 +168,7 @@ P2Q4 = {"degree": 2, "quadrature_degree": 4, "geometry_order": 1}
 BENDING_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.05}
 REFERENCE_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.02}
 LOOSE = {"newton_rtol": 1e-6}
+HEX = {"cell": "hexahedron"}
 CUFF_BIG_STEPS = {"dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25}  # of the 37 s cycle
 
 
@@ -187,6 +193,11 @@ def _bending_ladder() -> tuple[Point, ...]:
         # twice the divisions across (every thin layer two elements thick), the same 8 mm along
         Point("h4r2_axial8_q2", {**h4, "refine": 2, **P2Q2, **LOOSE}, NEW_SOLVER,
               geometry={"axial_size_factor": 4.0}),
+        # Q2 hexahedra on the same grid boxes (the same nodes, so the same DOFs as P2 tetrahedra):
+        # 3 x 3 x 3 Gauss points (q4), and the reduced 2 x 2 x 2 (q2)
+        Point("hex_h4_q4", {**h4, **P2Q4, **HEX, **LOOSE}, NEW_SOLVER),
+        Point("hex_h4_q2", {**h4, **P2Q2, **HEX, **LOOSE}, NEW_SOLVER),
+        Point("hex_h2_q4", {"mesh_size_mm": 2.0, **P2Q4, **BENDING_STEPS, **HEX, **LOOSE}, NEW_SOLVER),
     )
 
 
@@ -197,12 +208,14 @@ SHORT = OrderStudy(
     case="cases/bending/8-10-16_dragon_skin_10_free.toml", name="bending_short_segment",
     overlay='[geometry]\nlength_mm = 10.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 39.999\n',
     key="angle_deg_at_40kPa", qois=short_qois)
+SHORT_HEX = dataclasses.replace(SHORT, name="bending_short_segment_hex", fidelity=HEX)
 
 FAMILIES: dict[str, Family] = {
     "bending_free": Family(
         case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
         grid={"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS}, overlay="", ladder=_bending_ladder(),
-        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BENDING_WHY),
+        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BENDING_WHY,
+        cross_checks=(SHORT_HEX,)),
     "bending_block": Family(
         case="cases/bending/8-10-16_dragon_skin_10_block.toml", key="block_force_N_at_75kPa", qois=block_qois,
         grid={"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS},
@@ -320,11 +333,13 @@ def jobs(family: str, fam: Family, out: Path) -> list[tuple[str, Path, Path, str
     for r in fam.levels:
         add(family, f"reference_r{r}", overlay(fam.case, fam.overlay, f"{family}_reference_r{r}",
                                                {**fam.grid, "refine": r}, fam.reference_solver), "point")
-    if fam.order_study is not None:
-        st = fam.order_study
+    studies = [("order", fam.order_study)] if fam.order_study is not None else []
+    studies += [(f"cross_{st.name}", st) for st in fam.cross_checks]
+    for prefix, st in studies:
         for r in LEVELS:
-            add(st.name, f"order_r{r}", overlay(st.case, st.overlay, f"{st.name}_r{r}", {**fam.grid, "refine": r},
-                                                fam.reference_solver), "point")
+            add(st.name, f"{prefix}_r{r}", overlay(st.case, st.overlay, f"{st.name}_r{r}",
+                                                   {**fam.grid, **st.fidelity, "refine": r}, fam.reference_solver),
+                "point")
     for pt in fam.ladder:
         add(family, pt.label, overlay(fam.case, fam.overlay, f"{family}_{pt.label}",
                                       None if pt.preset else pt.fidelity, pt.solver, pt.geometry),
@@ -393,17 +408,30 @@ def _reference(fam: Family, rows: list[dict[str, Any]], key: str) -> dict[str, A
             **extrapolate(values[0], values[1], fam.levels[1] / fam.levels[0], p, 3.0)}
 
 
+def cross_check(st: OrderStudy, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """A cross-check's levels, their observed order and Richardson limit (three levels)."""
+    pts = [next((r for r in rows if r["label"] == f"cross_{st.name}_r{lv}"), {}) for lv in LEVELS]
+    values = [p.get(st.key) for p in pts]
+    out: dict[str, Any] = {"name": st.name, "key": st.key, "fidelity": st.fidelity, "values": values,
+                           "dofs": [p.get("dofs") for p in pts], "wall_s": [p.get("wall_s") for p in pts],
+                           "newton_iterations": [p.get("newton_iterations") for p in pts], "points": pts}
+    if all(isinstance(v, float) for v in values):
+        out.update(richardson((values[0], values[1], values[2])))
+    return out
+
+
 def analyse(family: str, fam: Family, rows: list[dict[str, Any]]) -> dict[str, Any]:
     result: dict[str, Any] = {"family": family, "case": fam.case, "key": fam.key, "levels": list(fam.levels)}
     result["reference"] = _reference(fam, rows, fam.key)
     result["other_quantities"] = {q: _reference(fam, rows, q) for q in fam.qois([]) if q != fam.key}
     f_inf = result["reference"].get("extrapolated")
-    ladder = [r for r in rows if not r["label"].startswith("order_")]
+    ladder = [r for r in rows if not r["label"].startswith(("order_", "cross_"))]
     for r in ladder:
         v = r.get(fam.key)
         r["error_rel"] = abs(v / f_inf - 1.0) if isinstance(v, float) and isinstance(f_inf, float) else None
     result["points"] = ladder
     result["order_study_points"] = [r for r in rows if r["label"].startswith("order_")]
+    result["cross_checks"] = [cross_check(st, rows) for st in fam.cross_checks]
     result["front"] = front([r for r in ladder if not r["label"].startswith("reference")])
     base = next((r for r in ladder if r["label"] == "baseline"), None)
     if base and base.get("wall_s"):
@@ -444,6 +472,10 @@ def figure(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _fmt_order(p: float | None) -> str:
+    return "none (differences not monotone)" if p is None else f"{p:.2f}"
+
+
 def summary_md(results: list[dict[str, Any]]) -> str:
     lines = ["# The speed-accuracy trade (make pareto)", ""]
     for res in results:
@@ -459,6 +491,13 @@ def summary_md(results: list[dict[str, Any]]) -> str:
                       f"{', '.join(f'{d:,}' for d in ref['dofs'])} DOFs): observed order {order}{source}, "
                       f"extrapolated {ref['extrapolated']:.5g}, error estimate ({how}) "
                       f"{100 * ref['error_estimate_rel']:.2f} %.", ""]
+        for cc in res.get("cross_checks", []):
+            if "extrapolated" in cc:
+                lines += [f"Cross-check {cc['name']} ({cc['fidelity']}; refine 1, 2, 3: "
+                          f"{', '.join(f'{v:.5g}' for v in cc['values'])} at "
+                          f"{', '.join(f'{d:,}' for d in cc['dofs'])} DOFs): observed order "
+                          f"{_fmt_order(cc['observed_order'])}, extrapolated {cc['extrapolated']:.5g}, error estimate "
+                          f"{100 * cc['error_estimate_rel']:.2f} %.", ""]
         lines += ["| point | front | DOFs | wall s | x baseline | Newton its | median/step | error % |",
                   "|---|---|---|---|---|---|---|---|"]
         for p in res["points"]:
@@ -478,16 +517,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-reference", action="store_true", help="the ladder only (errors need the reference)")
     ap.add_argument("--levels", type=int, nargs="+", help="reference levels to run instead of each family's own "
                     "(e.g. 1 2: cheaper, and without a third level no order is observed)")
-    ap.add_argument("--points", nargs="+", help="ladder points to run (default: all)")
+    ap.add_argument("--points", nargs="+", help="ladder points, order-study or cross-check levels to run, by label "
+                    "or shell pattern (e.g. hex_h4_q4 'cross_*'; default: all)")
     args = ap.parse_args(argv)
     failed = []
     for family in args.only or FAMILIES:
         fam = FAMILIES[family]
         if args.levels:
             fam = dataclasses.replace(fam, levels=tuple(args.levels))
-        if args.points:
-            fam = dataclasses.replace(fam, ladder=tuple(p for p in fam.ladder if p.label in args.points))
         made = jobs(family, fam, args.out)
+        if args.points:  # the reference levels stay (--skip-reference drops them)
+            made = [m for m in made if m[0].startswith("reference") or any(fnmatch(m[0], p) for p in args.points)]
         if args.skip_reference:
             made = [m for m in made if not m[0].startswith("reference")]
         print(f"{family}: {len(made)} runs", flush=True)

@@ -161,3 +161,54 @@ def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
         assert case.solver == scenes[point].solver, preset
     before = scenes["baseline"]
     assert before.fidelity("point").newton_rtol == 0.0 and before.solver.jacobian_reuse_ratio == 0.2
+
+
+def test_the_presets_baseline_differs_from_each_bending_case_only_by_the_old_solver(tmp_path):
+    """make presets measures the solver change on all twelve bending cases: its baseline must be
+    the case with exactly the solver before the change (and the case must ship the new one)."""
+    import dataclasses
+
+    from scenes import load_scene
+    from studies import presets
+
+    cases = presets.bending_cases()
+    assert len(cases) == 12
+    for case in cases:
+        path = tmp_path / f"{case.replace('/', '_')}.toml"
+        path.write_text(presets.baseline_text(case))
+        base, shipped = load_scene(path), load_scene(ROOT / "cases" / f"{case}.toml")
+        assert (shipped.solver.jacobian_reuse_ratio, shipped.solver.predictor) == (0.0, "tangent"), case
+        assert shipped.fidelity("fast").newton_rtol == 1e-6, case
+        assert (base.solver.jacobian_reuse_ratio, base.solver.predictor, base.solver.rtol) == (0.2, "secant", 1e-9)
+        assert base.fidelity("fast") == dataclasses.replace(shipped.fidelity("fast"), newton_rtol=0.0), case
+        old = {k: getattr(base.solver, k) for k in ("jacobian_reuse_ratio", "predictor", "rtol")}
+        assert base.solver == dataclasses.replace(shipped.solver, **old), case
+
+
+def test_presets_compare_pairs_the_runs_of_a_case():
+    from studies.presets import compare
+
+    def r(run, key, its, wall):
+        return {"case": "bending/x_free", "run": run, "status": "completed", "key": key, "wall_s": wall,
+                "newton_iterations": its, "median_newton_per_step": 6}
+
+    (line,) = compare([r("baseline", 100.0, 500, 100.0), r("shipped", 100.001, 200, 45.0)])
+    assert line["key_rel_diff"] == pytest.approx(1e-5)
+    assert (line["newton_ratio"], line["wall_ratio"]) == (0.4, 0.45)
+
+
+def test_a_cross_check_reports_its_own_order_and_limit():
+    """The hexahedral order study beside the tetrahedral one: its rows (labels cross_<name>_r<r>)
+    are not ladder points, and their Richardson order and limit come back exactly on an exact
+    expansion."""
+    fam = pareto.FAMILIES["bending_free"]
+    (st,) = fam.cross_checks
+    assert st.fidelity == {"cell": "hexahedron"} and st.overlay == fam.order_study.overlay
+    rows = [{"label": f"cross_{st.name}_r{r}", st.key: 9.0 - 2.0 / r ** 2, "dofs": r, "wall_s": 1.0,
+             "newton_iterations": 1} for r in pareto.LEVELS]
+    rows.append({"label": "baseline", "p180_kPa": 120.0, "wall_s": 1.0})
+    res = pareto.analyse("bending_free", fam, rows)
+    (cc,) = res["cross_checks"]
+    assert cc["observed_order"] == pytest.approx(2.0, rel=1e-8)
+    assert cc["extrapolated"] == pytest.approx(9.0, rel=1e-10)
+    assert [p["label"] for p in res["points"]] == ["baseline"]
