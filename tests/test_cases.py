@@ -8,9 +8,9 @@
   incomplete must still end incomplete with the same message.  A verification case's error
   against its exact 1D reference must stay within 10 % of the recorded one.
 
-``make test`` runs the six verification cases and the A10 cuff chamber;
-``SPA_ALL_CASES=1`` (``make test-cases``) runs all of them (the twelve bending cases take 80-240 s
-each, the A10 Model A and B cuffs, regularized, 50-63 min each).
+``make test`` runs the six verification cases; ``SPA_ALL_CASES=1`` (``make test-cases``) runs all
+of them (the twelve bending cases take 60-130 s each, the A10 chamber 150-190 s, the A10 Model A
+and B cuffs, regularized, 50-63 min each).
 """
 
 import os
@@ -23,11 +23,12 @@ from studies.cases import CASES, cheapest_fidelity, error_rel, key_number, shipp
 from conftest import ROOT
 
 RECORDS = tomllib.loads((ROOT / "tests" / "case_records.toml").read_text())
-# The shipped bending cases (80-240 s each) and the A15 chamber (70 s) run under SPA_ALL_CASES
-# only: tests/test_actuator.py and tests/test_cuff.py cover them on variants, and the A10
-# chamber's regularized cycle (3-6 min) took their place in the 30-minute budget of make test.
+# The shipped bending cases, the A15 chamber and the A10 chamber (its regularized cycle: 154 s and
+# 190 s in the last two clean-clone CI runs) run under SPA_ALL_CASES only, for the 30-minute budget
+# of make test: tests/test_actuator.py and tests/test_cuff.py cover them on variants, and
+# tests/test_mpi.py runs the viscous regularization through the A10 band on 1 and 2 ranks.
 IN_MAKE_TEST = ["tube_neohooke", "tube_yeoh", "tube_fiber", "sphere_neohooke", "sphere_volume",
-                "sphere_pressure_limit", "cuff/chamber_a10"]
+                "sphere_pressure_limit"]
 ALL = os.environ.get("SPA_ALL_CASES") == "1"
 
 
