@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import Any
 
 import scenes
+from geometry import GeometryError
 from geometry import builder as geometry_builder
-from geometry.gmsh_io import TagNames
+from geometry.gmsh_io import TagNames, check_cell
 from materials.resolve import resolve_material
 from scenes import COMPONENTS, PRESSURE_UNITS_TO_MPA, Scene, SceneError  # noqa: F401  (re-exported)
 from scenes.schema import fail
@@ -45,12 +46,13 @@ def check_scene(scene: Scene) -> Scene:
     geometry dimensions converted to the builder's types."""
     geo = _check_geometry(scene.geometry_builder, scene.geometry)
     scene = dataclasses.replace(scene, geometry=geo)
+    b = geometry_builder(scene.geometry_builder)
     for name, fid in scene.fidelities.items():
         _check_quadrature(f"scene.fidelity.{name}.quadrature_degree", fid.quadrature_degree, fid.cell)
-        b = geometry_builder(scene.geometry_builder)
-        if fid.cell == "hexahedron" and not (b.takes_mesh_size and b.map_nodes is None):
-            fail(f"scene.fidelity.{name}.cell", f"'hexahedron': geometry '{scene.geometry_builder}' is not a grid of "
-                                                "boxes; hexahedra are for the structured builders (actuator, cuff)")
+        try:  # the builder's own check, before anything is meshed
+            check_cell(b, fid.cell, fid.geometry_order)
+        except GeometryError as exc:
+            raise SceneError(str(exc).replace("fidelity.", f"scene.fidelity.{name}.", 1)) from None
     _check_names(scene, builder_names(scene))
     for region, spec in scene.materials.items():
         resolve_material(region, spec)

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .runner import run_many
+from .runner import read_sidecar, run_many
 
 # ------------------------------------------------------------------------------------------
 # Quantities of interest from a run's history
@@ -368,15 +368,6 @@ def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | 
     return row
 
 
-def _sidecar(folder: Path) -> dict[str, Any] | None:
-    from .runner import result_dir
-
-    try:
-        return json.loads((result_dir(folder) / "sidecar.json").read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def front(points: list[dict[str, Any]]) -> list[str]:
     """Labels of the points no other point beats in both wall time and error."""
     ok = [p for p in points if isinstance(p.get("error_rel"), float)]
@@ -533,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{family}: {len(made)} runs", flush=True)
         recs = run_many([(scene, folder, fid) for _, scene, folder, fid in made], workers=1, ranks=args.np,
                         fields=False)
-        rows = [record(label, rec, fam, _sidecar(folder)) for (label, _, folder, _), rec in zip(made, recs)]
+        rows = [record(label, rec, fam, read_sidecar(folder)) for (label, _, folder, _), rec in zip(made, recs)]
         failed += [f"{family}/{r['label']}: {r['status']}" for r in rows if r["status"] not in ("completed", "stopped")]
         res = analyse(family, fam, rows)
         (args.out / f"{family}.json").write_text(json.dumps(res, indent=1))

@@ -29,8 +29,8 @@ from pathlib import Path
 from typing import Any
 
 from .cases import CASES, key_number, shipped_cases
-from .pareto import OLD_BENDING_SOLVER, _sidecar, overlay
-from .runner import run_many
+from .pareto import OLD_BENDING_SOLVER, overlay
+from .runner import read_sidecar, run_many
 
 # The fast fidelity's own Newton tolerance is unset (0) in the baseline: the solver's rtol applies.
 BASELINE_FIDELITY = {"newton_rtol": 0.0}
@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                  (CASES / f"{case}.toml", args.out / "runs" / "bending_presets" / f"{name}_shipped", "fast")]
         labels += [(case, "baseline"), (case, "shipped")]
     recs = run_many(jobs, workers=1, ranks=args.np, fields=False)
-    rows = [row(case, label, rec, _sidecar(job[1])) for (case, label), rec, job in zip(labels, recs, jobs)]
+    rows = [row(case, label, rec, read_sidecar(job[1])) for (case, label), rec, job in zip(labels, recs, jobs)]
     lines = compare(rows)
     (args.out / "bending_presets.json").write_text(json.dumps({"ranks": args.np, "cases": lines}, indent=1) + "\n")
     md = table(lines, args.np)

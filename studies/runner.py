@@ -45,6 +45,14 @@ def result_dir(out: Path) -> Path:
     return next((f for f in (out, out.with_name(out.name + ".incomplete")) if (f / "sidecar.json").exists()), out)
 
 
+def read_sidecar(out: Path) -> dict[str, Any] | None:
+    """The sidecar of the run kept for ``out`` (``result_dir``), or None if there is none."""
+    try:
+        return json.loads((result_dir(out) / "sidecar.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
     """The record of an earlier run of this very scene into ``out``, or into ``<out>.incomplete``
     where a run that ended short is kept (a study that was cut off resumes from its finished
