@@ -30,8 +30,11 @@ setup: .venv/.setup-done
 case: setup
 	$(PYTHON) -m fem run cases/$(CASE).toml --fidelity $(FIDELITY)
 
+# Two pytest workers share the two cores; the tests that start mpirun themselves run after them,
+# one at a time (two of them at once would put four ranks on two cores).
 test: setup
-	$(PYTHON) -m pytest -q --durations=25 tests
+	$(PYTHON) -m pytest -q -n 2 --dist worksteal --durations=25 -m "not mpi" tests
+	$(PYTHON) -m pytest -q --durations=10 -m mpi tests
 
 test-fast: setup
 	$(PYTHON) -m pytest -q -m "not slow and not mpi" tests
@@ -104,9 +107,11 @@ strategies: setup
 
 # The linear solvers against problem size and ranks (MUMPS and GAMG; tube, actuator, cuff chamber),
 # the crossover, memory per DOF and the projections to a converged cuff and a 1e7-DOF actuator:
-# results/scaling/ (about 8 min; docs/cluster.md).
+# results/scaling/ (about 8 min; docs/cluster.md).  Then which physics keeps GAMG from converging on
+# the actuator and the cuff (fibers, kappa/mu, the coarse space): gamg_diagnosis.md (about 4 min).
 scaling: setup
 	$(PYTHON) -m studies.scaling --np $(NP)
+	$(PYTHON) -m studies.gamg_diagnosis --np $(NP)
 
 # The speed-accuracy trade per scene family: a converged reference (three nested refinements through
 # the thin layers, Richardson) and a ladder of fidelities against it, wall time and error:

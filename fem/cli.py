@@ -24,6 +24,16 @@ from .errors import ConvergenceError, SceneError
 EXIT_INPUT, EXIT_CONVERGENCE = 2, 3
 
 
+def patient_jit() -> None:
+    """Wait up to 600 s for another process compiling the same form.  Scenes run side by side
+    (studies, the test suite's workers) compile the same forms at once: the second process waits
+    on the first one's cache lock, and dolfinx's default 10 s wait made it fail ("Try cleaning
+    cache") while the first was still compiling under load."""
+    import dolfinx.jit
+
+    dolfinx.jit.DOLFINX_DEFAULT_JIT_PARAMETERS["timeout"] = (600, "seconds to wait for another process's JIT")
+
+
 def _petsc_pairs(items: list[str]) -> dict[str, str]:
     out = {}
     for item in items:
@@ -66,13 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import dolfinx  # noqa: F401  (its import configures logging; quiet it afterwards)
-    import dolfinx.jit
     from mpi4py import MPI
 
-    # Scenes run side by side (studies) compile the same forms at once: the second process
-    # waits on the first one's cache lock, and dolfinx's default 10 s wait made it fail
-    # ("Try cleaning cache") while the first was still compiling under load.
-    dolfinx.jit.DOLFINX_DEFAULT_JIT_PARAMETERS["timeout"] = (600, "seconds to wait for another process's JIT")
+    patient_jit()
 
     # The JIT compiler's build step (distutils) lowers the root logger to INFO on every
     # compile; a filter keeps its chatter off the terminal for good.

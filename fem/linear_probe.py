@@ -145,9 +145,10 @@ def main(argv: list[str] | None = None) -> int:
     from geometry import GeometryError
     from materials.errors import MaterialError
 
-    from .cli import _petsc_pairs
+    from .cli import _petsc_pairs, patient_jit
     from .errors import SceneError
 
+    patient_jit()
     comm = MPI.COMM_WORLD
     try:
         rec = probe(args.scene, args.mesh_size_mm, args.solver, args.load, _petsc_pairs(args.petsc), comm,

@@ -63,12 +63,15 @@ NODE_MEMORY_GIB = 24.0  # a node like this machine (2 cores, 24 GiB)
 NODE_RANKS = 2
 
 
-def probe(scene: str, h: float, solver: str, ranks: int, out: Path, mesh_only: bool = False) -> dict:
-    """One probe process; its record, or a record with ``error`` if it failed."""
-    tag = f"{Path(scene).stem}-h{h:g}-{solver}-np{ranks}" + ("-mesh" if mesh_only else "")
-    path = out / "probes" / f"{tag}.json"
+def probe(scene: str, h: float, solver: str, ranks: int, out: Path, mesh_only: bool = False,
+          petsc: dict[str, str] | None = None, tag: str = "") -> dict:
+    """One probe process; its record, or a record with ``error`` if it failed.  ``petsc`` adds
+    options to the solver's; ``tag`` names such a variant's record file."""
+    name = f"{Path(scene).stem}-h{h:g}-{solver}-np{ranks}" + ("-mesh" if mesh_only else "") + (f"-{tag}" if tag else "")
+    path = out / "probes" / f"{name}.json"
     args = [scene, "--mesh-size-mm", f"{h:g}", "--solver", solver, "--json", str(path)]
-    proc = run_fem(*args, *(["--mesh-only"] if mesh_only else []), ranks=ranks, module="fem.linear_probe")
+    extra = ["--petsc", *(f"{k}={v}" for k, v in petsc.items())] if petsc else []
+    proc = run_fem(*args, *(["--mesh-only"] if mesh_only else []), *extra, ranks=ranks, module="fem.linear_probe")
     if proc.returncode != 0 or not path.exists():
         lines = proc.stderr.strip().splitlines() or ["?"]
         return {"scene_file": scene, "mesh_size_mm": h, "solver": solver, "ranks": ranks, "error": lines[-1]}

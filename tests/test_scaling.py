@@ -82,3 +82,50 @@ def test_auto_on_a_small_scene_runs_mumps_and_says_so(tmp_path):
     assert side["solver"]["linear_choice"].startswith("auto: MUMPS")
     assert side["solver"]["petsc_options"]["pc_factor_mat_solver_type"] == "mumps"
     assert side["memory"]["peak_rss_MiB_sum"] > 0
+
+
+def test_diagnosis_variant_changes_only_what_it_says(tmp_path):
+    """The diagnosis's overlay of the actuator: every material at kappa/mu = 3 and without fiber
+    families; the geometry and the loads are the case's."""
+    from fem.scene import load_scene
+    from materials.resolve import resolve_material
+    from studies.gamg_diagnosis import kappa_over_mu_range, variant_scene
+
+    case = "cases/bending/8-10-16_dragon_skin_10_free.toml"
+    assert variant_scene(case, "as shipped", None, True, tmp_path) == case
+    assert kappa_over_mu_range(case) == [100.0, 100.0]
+    path = variant_scene(case, "no fibers, kappa/mu 3", 3.0, False, tmp_path)
+    base, var = load_scene(case), load_scene(path)
+    assert var.geometry == base.geometry and var.pressures == base.pressures and var.bcs == base.bcs
+    assert set(var.materials) == set(base.materials)
+    for name, spec in var.materials.items():
+        m = resolve_material(name, spec)
+        assert m.fibers == () and m.vol.kappa_MPa == pytest.approx(3.0 * m.iso.mu0, rel=1e-12)
+    assert any(resolve_material(n, s).fibers for n, s in base.materials.items())
+    # the cuff gives kappa in MPa: the overlay replaces it by kappa/mu
+    cuff = variant_scene("cases/cuff/base_cycle.toml", "no fibers, kappa/mu 3", 3.0, False, tmp_path)
+    assert kappa_over_mu_range(cuff) == [3.0, 3.0]
+
+
+@pytest.mark.mpi
+def test_quick_gamg_diagnosis_writes_its_record(tmp_path):
+    """``studies.gamg_diagnosis --quick``: the actuator at 4 mm (13,593 DOFs) as shipped and in
+    its benign variant (no fibers, kappa/mu = 3).  The benign one converges, in fewer than 150
+    GMRES iterations, to MUMPS's energy du . R to 1e-6; both rows are in the table."""
+    import subprocess
+    import sys
+
+    from fem.launch import ROOT, fem_env
+
+    out = tmp_path / "scaling"
+    done = subprocess.run([sys.executable, "-m", "studies.gamg_diagnosis", "--quick", "--out", str(out)], cwd=ROOT,
+                          env=fem_env(), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    rows = {r["variant"]: r for r in json.loads((out / "gamg_diagnosis.json").read_text())}
+    assert set(rows) == {"as shipped", "no fibers, kappa/mu 3"}
+    assert all(r["dofs"] == 13593 for r in rows.values())
+    benign = rows["no fibers, kappa/mu 3"]
+    assert benign["converged"] and benign["krylov_iterations"] < 150 and benign["residual_rel"] <= 1e-8
+    assert benign["energy_diff_vs_mumps_rel"] < 1e-6
+    assert rows["as shipped"]["kappa_over_mu"] == [100.0, 100.0]
+    assert "| bending | no fibers, kappa/mu 3 | 3 | 13,593 |" in (out / "gamg_diagnosis.md").read_text()
