@@ -347,6 +347,18 @@ def jobs(family: str, fam: Family, out: Path) -> list[tuple[str, Path, Path, str
     return made
 
 
+def row_qois(label: str, fam: Family) -> Callable[[list[dict[str, Any]]], dict[str, float | None]]:
+    """The quantities a run's history is read for: an order-study or cross-check level reads its
+    study's (a block family's order study is a free segment, with no block force), the
+    reference levels and the ladder the family's."""
+    if label.startswith("order_") and fam.order_study is not None:
+        return fam.order_study.qois
+    for st in fam.cross_checks:
+        if label.startswith(f"cross_{st.name}_"):
+            return st.qois
+    return fam.qois
+
+
 def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | None) -> dict[str, Any]:
     hist = rec.get("history", [])
     its = [s.get("newton_iterations", 0) for s in hist]
@@ -355,7 +367,7 @@ def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | 
         "solve_s": rec.get("solve_s"), "dofs": rec.get("dofs"), "ranks": rec.get("ranks"),
         "newton_iterations": rec.get("newton_iterations"), "steps": rec.get("steps"),
         "median_newton_per_step": statistics.median(its) if its else None,
-        **(fam.qois(hist) if hist else {}),
+        **(row_qois(label, fam)(hist) if hist else {}),
     }
     if side is not None:
         fid = side.get("fidelity", {})

@@ -212,3 +212,19 @@ def test_a_cross_check_reports_its_own_order_and_limit():
     assert cc["observed_order"] == pytest.approx(2.0, rel=1e-8)
     assert cc["extrapolated"] == pytest.approx(9.0, rel=1e-10)
     assert [p["label"] for p in res["points"]] == ["baseline"]
+
+
+def test_an_order_study_row_of_the_block_family_reads_the_study_quantities():
+    """The block family borrows the free segment's order study: its levels' histories have a tip
+    angle and no block force, so they are read for the study's quantity (before, the block
+    family's own reader raised KeyError 'block_force_N' there and make pareto ended)."""
+    hist = [{"pressure_kPa": p, "tip_angle_deg": 0.2 * p, "newton_iterations": 3} for p in (10.0, 20.0, 30.0, 40.0)]
+    rec = {"history": hist, "status": "stopped", "wall_s": 1.0}
+    fam = pareto.FAMILIES["bending_block"]
+    row = pareto.record("order_r2", rec, fam, None)
+    assert row["angle_deg_at_40kPa"] == pytest.approx(8.0, rel=1e-12) and "block_force_N_at_75kPa" not in row
+    free = pareto.FAMILIES["bending_free"]
+    cross = pareto.record(f"cross_{pareto.SHORT_HEX.name}_r1", rec, free, None)
+    assert set(cross) >= {"angle_deg_at_40kPa"} and "p180_kPa" not in cross
+    with pytest.raises(KeyError, match="block_force_N"):
+        pareto.record("reference_r2", rec, fam, None)  # a reference level is read for the block force
