@@ -31,10 +31,11 @@ case: setup
 	$(PYTHON) -m fem run cases/$(CASE).toml --fidelity $(FIDELITY)
 
 # Two pytest workers share the two cores; the tests that start mpirun themselves run after them,
-# one at a time (two of them at once would put four ranks on two cores).
+# one at a time (two of them at once would put four ranks on two cores), and so do the "serial"
+# ones (the ParaView render under Xvfb, which fails to open its display under load).
 test: setup
-	$(PYTHON) -m pytest -q -n 2 --dist worksteal --durations=25 -m "not mpi" tests
-	$(PYTHON) -m pytest -q --durations=10 -m mpi tests
+	$(PYTHON) -m pytest -q -n 2 --dist worksteal --durations=25 -m "not mpi and not serial" tests
+	$(PYTHON) -m pytest -q --durations=10 -m "mpi or serial" tests
 
 test-fast: setup
 	$(PYTHON) -m pytest -q -m "not slow and not mpi" tests

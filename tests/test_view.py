@@ -57,6 +57,7 @@ def test_mirror_reflects_the_displacement_with_the_body(tube_result):
     np.testing.assert_allclose(Um[on_plane], U[on_plane], atol=1e-9 * np.abs(U).max() + 1e-12)
 
 
+@pytest.mark.serial  # its three tries all failed once beside the other worker's FEM runs (CI, 2 workers)
 @pytest.mark.skipif(shutil.which("pvpython") is None or shutil.which("xvfb-run") is None,
                     reason="ParaView (pvpython) and xvfb-run are installed by make setup (Debian paraview, xvfb)")
 def test_paraview_script_renders_the_vtu_and_the_series_alike(tube_result):
