@@ -7,8 +7,8 @@ cuff.  Each row here is one tangent solve (``fem.linear_probe``, u = 0, t = 0.05
 variant of the scene that changes one thing:
 
 - the fiber families (the fiber wall's hoop families, the SCL's and the cuff's fabric) removed;
-- kappa/mu set in every material (3, 10, 30 or 100; the shipped scenes have 100, the cuff
-  kappa = 100 MPa, about 220 mu0);
+- kappa/mu set in every material (3, 10 or 30; the shipped actuator has 100, the cuff
+  kappa = 100 MPa, 118 mu0);
 - the multigrid itself: two levels with a near-exact smoother (restricted additive Schwarz,
   overlap 3, LU on each rank's block).  If that still stalls, the coarse space misses the
   low-energy modes, and no smoother fixes it.
@@ -47,7 +47,7 @@ TWO_LEVEL_ASM = {"pc_mg_levels": "2", "ksp_type": "fgmres", "mg_levels_ksp_type"
                  "mg_levels_ksp_max_it": "1", "mg_levels_pc_type": "asm", "mg_levels_pc_asm_overlap": "3",
                  "mg_levels_sub_pc_type": "lu"}
 QUICK = {"bending": ("cases/bending/8-10-16_dragon_skin_10_free.toml", [4.0])}
-QUICK_VARIANTS = [VARIANTS[0], VARIANTS[4]]
+QUICK_VARIANTS = [v for v in VARIANTS if v[0] in ("as shipped", "no fibers, kappa/mu 3")]
 
 
 def variant_scene(case: str, name: str, kappa_over_mu: float | None, fibers: bool, out: Path) -> str:
