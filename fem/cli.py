@@ -156,8 +156,8 @@ def _command(args: argparse.Namespace, rank0: bool) -> int:
             fid = scene.fidelity(args.fidelity)
             out = args.out or Path("results") / "mesh" / f"{scene.name}.{args.format}"
             if rank0:
-                tags = write_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
-                                  out, args.format, refine=fid.refine, cell=fid.cell)
+                tags = write_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
+                                  fid.geometry_order, out, args.format, refine=fid.refine, cell=fid.cell)
                 print(f"wrote {out}: volumes {tags.cells}, surfaces {tags.facets}")
         elif args.cmd == "check-tangent":
             from .diagnostics import tangent_check_scene

@@ -56,8 +56,8 @@ def tangent_check_scene(scene_path: Path, fidelity: str | None, load: float) -> 
 
     scene = load_scene(scene_path)
     fid = scene.fidelity(fidelity)
-    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
-                                     refine=fid.refine, cell=fid.cell)
+    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
+                                     fid.geometry_order, refine=fid.refine, cell=fid.cell)
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags)
     mech.set_load(load * scene.t_end)
     # A smooth finite-strain state (stretch ~10 %, shear, twist) so every term is active.

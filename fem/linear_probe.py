@@ -64,8 +64,8 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     spec = dataclasses.replace(scene.solver, linear=solver, petsc={**scene.solver.petsc, **(petsc or {})})
     materials = {name: resolve_material(name, m) for name, m in scene.materials.items()}
     t0 = time.perf_counter()
-    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order, comm,
-                                     refine=fid.refine, cell=fid.cell)
+    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
+                                     fid.geometry_order, comm, refine=fid.refine, cell=fid.cell)
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
     mech.set_load(load)
     t_mesh = time.perf_counter()

@@ -88,8 +88,9 @@ def run_scene(
     if why:  # before meshing: a refused --out costs nothing
         raise SceneError(why)
     try:
-        mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order,
-                                         comm, say=None if quiet else (lambda m: _say(comm, False, m)),
+        mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
+                                         fid.geometry_order, comm,
+                                         say=None if quiet else (lambda m: _say(comm, False, m)),
                                          refine=fid.refine, cell=fid.cell)
     except GeometryError as exc:  # name the fidelity whose mesh size it is
         raise GeometryError(str(exc).replace("fidelity.", f"scene.fidelity.{fid_name}.", 1)) from None
@@ -305,7 +306,7 @@ def run_scene(
             **({"interface_fields_at_t": peak["t"]} if mech.interfaces else {}),
             **({"peak_state": {"file": peak_file, "t": peak["t"], "step": peak["step"]}} if peak_file else {}),
             "fidelity": {"name": fid_name, **dataclasses.asdict(fid)},
-            "geometry": {"builder": scene.geometry_builder, **scene.geometry},
+            "geometry": {"builder": scene.geometry_builder, **scene.mesh_geometry(fid)},
             "materials": {n: {**_material_record(m), **strain_range.record(n)} for n, m in materials.items()},
             "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver),
                        "linear_choice": solver.linear_choice},

@@ -53,6 +53,15 @@ def check_scene(scene: Scene) -> Scene:
             check_cell(b, fid.cell, fid.geometry_order)
         except GeometryError as exc:
             raise SceneError(str(exc).replace("fidelity.", f"scene.fidelity.{name}.", 1)) from None
+        if fid.mesh:  # the dimensions this fidelity meshes, checked by the builder too
+            params = inspect.signature(b.validate).parameters
+            for key in fid.mesh:
+                if key not in params:
+                    fail(f"scene.fidelity.{name}.mesh.{key}", f"geometry '{scene.geometry_builder}' has no such key")
+            try:
+                b.validate(**scene.mesh_geometry(fid))
+            except ValueError as exc:
+                raise SceneError(f"scene.fidelity.{name}.mesh: {exc}") from None
     _check_names(scene, builder_names(scene))
     for region, spec in scene.materials.items():
         resolve_material(region, spec)

@@ -18,6 +18,16 @@ one conforming model and meshed transfinitely (structured tets, six per hex cell
 layers get exactly the divisions asked for, and elements along the axis may be longer than
 across it (``axial_size_factor``), which keeps a P2 beam-like mesh cheap.  With ``half`` the
 model is cut on its mid-plane z = 0, the plane of bending.
+
+Graded zones.  Two section planes carry a stress singularity: the clamp at x = 0 (a clamped face
+meeting free and pressurized surfaces at right angles) and the junction at x = length between the
+silicone and the stiff tip (a bimaterial corner, 100x).  Uniform refinement converges there at the
+singularity's rate (the likely cause of the observed order 1.15), and the axial element size at
+those two planes sets most of p180's discretization error (measured: docs/fidelity.md, "Graded
+zones").  ``root_zone_mm`` and ``tip_zone_mm`` cut the first and the
+last millimetres of the bending segment into their own boxes, meshed along the axis at
+``zone_size_factor`` x mesh_size instead of ``axial_size_factor`` x mesh_size; ``refine`` divides
+them too, so the graded grids stay nested.
 """
 
 from __future__ import annotations
@@ -32,8 +42,11 @@ from .grid import fragment_boxes, outer_faces, physical_groups, transfinite
 def validate_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16.0, length_mm: float = 60.0,
                       cap_mm: float = 10.0, scl_thickness_mm: float = 1.0, fiber_layer_mm: float = 0.2,
                       fixation_mm: float = 0.0, cube_mm: float = 0.0,
-                      half: bool = True, axial_size_factor: float = 2.5) -> None:
-    for name, v in (("wc_mm", wc_mm), ("wf_mm", wf_mm), ("wo_mm", wo_mm), ("length_mm", length_mm),
+                      half: bool = True, axial_size_factor: float = 2.5, root_zone_mm: float = 0.0,
+                      tip_zone_mm: float = 0.0, zone_size_factor: float = 1.0) -> None:
+    for name, v in (("root_zone_mm", root_zone_mm), ("tip_zone_mm", tip_zone_mm),
+                    ("zone_size_factor", zone_size_factor),
+                    ("wc_mm", wc_mm), ("wf_mm", wf_mm), ("wo_mm", wo_mm), ("length_mm", length_mm),
                     ("cap_mm", cap_mm), ("fiber_layer_mm", fiber_layer_mm), ("scl_thickness_mm", scl_thickness_mm),
                     ("fixation_mm", fixation_mm), ("cube_mm", cube_mm), ("axial_size_factor", axial_size_factor)):
         require(math.isfinite(v), f"geometry.{name} = {v} must be a finite number")
@@ -52,6 +65,12 @@ def validate_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float =
     require(fixation_mm >= 0, f"geometry.fixation_mm = {fixation_mm} must not be negative")
     require(cube_mm >= 0, f"geometry.cube_mm = {cube_mm} must not be negative")
     require(axial_size_factor >= 1, f"geometry.axial_size_factor = {axial_size_factor} must be >= 1")
+    require(root_zone_mm >= 0, f"geometry.root_zone_mm = {root_zone_mm} must not be negative")
+    require(tip_zone_mm >= 0, f"geometry.tip_zone_mm = {tip_zone_mm} must not be negative")
+    require(root_zone_mm + tip_zone_mm < length_mm,
+            f"geometry.root_zone_mm + tip_zone_mm = {root_zone_mm + tip_zone_mm} must be below length_mm = {length_mm}")
+    require(0 < zone_size_factor <= axial_size_factor,
+            f"geometry.zone_size_factor = {zone_size_factor} must be in (0, axial_size_factor = {axial_size_factor}]")
 
 
 def region_of(y: float, z: float, tip: bool, wc: float, wf: float, wo: float, ts: float, tf: float) -> str:
@@ -74,7 +93,8 @@ def region_of(y: float, z: float, tip: bool, wc: float, wf: float, wo: float, ts
 def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16.0, length_mm: float = 60.0,
                    cap_mm: float = 10.0, scl_thickness_mm: float = 1.0, fiber_layer_mm: float = 0.2,
                    fixation_mm: float = 0.0, cube_mm: float = 0.0,
-                   half: bool = True, axial_size_factor: float = 2.5, mesh_size_mm: float = 1.0,
+                   half: bool = True, axial_size_factor: float = 2.5, root_zone_mm: float = 0.0,
+                   tip_zone_mm: float = 0.0, zone_size_factor: float = 1.0, mesh_size_mm: float = 1.0,
                    refine: int = 1) -> Tags:
     """Boxes of the cross-section grid x {fixation, bending segment, tip, cube}, fragmented and tagged.
 
@@ -94,7 +114,9 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
     zpos = [wc_mm / 2, wf_mm / 2 - fiber_layer_mm, wf_mm / 2, wo_mm / 2]
     zs = sorted({0.0, *zpos} if half else {*zpos, *(-z for z in zpos)})
     segments = [(-fixation_mm, 0.0, False)] if fixation_mm > 0 else []
-    segments += [(0.0, L, False), (L, x_end, True)]
+    # the graded zones at the clamp and at the tip: their own boxes, meshed finer along the axis
+    cuts = [0.0, *([root_zone_mm] if root_zone_mm > 0 else []), *([L - tip_zone_mm] if tip_zone_mm > 0 else []), L]
+    segments += [(a, b, False) for a, b in zip(cuts, cuts[1:])] + [(L, x_end, True)]
     cells = []
     for x0, x1, tip in segments:
         for y0, y1 in zip(ys, ys[1:]):
@@ -108,11 +130,18 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
     occ.synchronize()
 
     # Structured divisions: axial curves by the axial size, cross-section ones by the mesh size.
-    h_cross, h_axial = mesh_size_mm, axial_size_factor * mesh_size_mm
-    n_cells = transfinite(lambda dx, dy, dz, _box: (dx, h_axial) if dx > max(dy, dz) else (max(dy, dz), h_cross),
-                          refine)
+    h_cross, h_axial, h_zone = mesh_size_mm, axial_size_factor * mesh_size_mm, zone_size_factor * mesh_size_mm
 
-    tol = 1e-6 * wo_mm
+    tol = 1e-6 * wo_mm  # Gmsh pads bounding boxes by 1e-7
+
+    def in_zone(box) -> bool:  # a box of a graded zone (the fixation segment and the tip are not)
+        x0, x1 = box[0], box[3]
+        root = root_zone_mm > 0 and x0 >= -tol and x1 <= root_zone_mm + tol
+        return root or (tip_zone_mm > 0 and x0 >= L - tip_zone_mm - tol and x1 <= L + tol)
+
+    n_cells = transfinite(lambda dx, dy, dz, box: (dx, h_zone if in_zone(box) else h_axial) if dx > max(dy, dz)
+                          else (max(dy, dz), h_cross), refine)
+
     facets: dict[str, list[int]] = {k: [] for k in ("cavity", "base", "tip", "bottom", "tip_bottom", "top", "side",
                                                      "sym", "fixation")}
     for s in outer_faces(volumes):

@@ -47,6 +47,10 @@ def positive(where: str, v: float) -> None:
 # --------------------------------------------------------------------------------------
 # Sections
 # --------------------------------------------------------------------------------------
+# the geometry keys a fidelity may set for itself (Fidelity.mesh)
+MESH_KEYS = ("axial_size_factor", "root_zone_mm", "tip_zone_mm", "zone_size_factor")
+
+
 @dataclass(frozen=True)
 class Fidelity:
     mesh_size_mm: float
@@ -70,9 +74,19 @@ class Fidelity:
     # "hexahedron" (the grid boxes themselves; the structured builders only, straight-sided):
     # degree 2 is then the 27-node Lagrange Q2, with Gauss-Jacobi quadrature (positive weights).
     cell: str = "tetrahedron"
+    # Meshing keys of a structured builder's geometry that this fidelity sets for itself
+    # (MESH_KEYS: the actuator's axial_size_factor and its graded zones root_zone_mm, tip_zone_mm,
+    # zone_size_factor), e.g. mesh = { root_zone_mm = 1.0, tip_zone_mm = 1.0 }: one preset can
+    # grade the axis without changing another's grid (docs/fidelity.md, "Graded zones").
+    mesh: dict[str, Any] = field(default_factory=dict)
 
     def check(self, where: str) -> None:
         positive(f"{where}.mesh_size_mm", self.mesh_size_mm)
+        for key, v in self.mesh.items():
+            if key not in MESH_KEYS:
+                fail(f"{where}.mesh.{key}", f"not a meshing key (expected one of {', '.join(MESH_KEYS)})")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                fail(f"{where}.mesh.{key}", f"{v!r} is not a finite number")
         if isinstance(self.refine, bool) or not isinstance(self.refine, int) or not 1 <= self.refine <= 8:
             fail(f"{where}.refine", f"{self.refine!r} must be an integer in 1..8")
         if not (self.newton_rtol == 0.0 or 1e-14 <= self.newton_rtol <= 1e-2):
@@ -412,6 +426,11 @@ class Scene:
         if axis == "added_volume_mL":
             return self.pressures[0].added_volume_mm3(t) / 1e3
         return t
+
+    def mesh_geometry(self, fid: Fidelity) -> dict[str, Any]:
+        """The builder's dimensions for meshing at ``fid``: the geometry, with the meshing keys
+        the fidelity sets for itself (``Fidelity.mesh``)."""
+        return {**self.geometry, **{k: float(v) for k, v in fid.mesh.items()}} if fid.mesh else self.geometry
 
     def fidelity(self, name: str | None) -> Fidelity:
         key = name or self.default_fidelity

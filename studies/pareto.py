@@ -172,10 +172,18 @@ HEX = {"cell": "hexahedron"}
 CUFF_BIG_STEPS = {"dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25}  # of the 37 s cycle
 
 
+# The graded zones at the clamp and the tip (geometry/actuator.py), set by a fidelity for itself
+# (Fidelity.mesh): 1 mm at a quarter of the mesh size along the axis (the DS10 8-10-16 accurate
+# preset's), and 2 mm at the same size
+ZONES1 = {"root_zone_mm": 1.0, "tip_zone_mm": 1.0, "zone_size_factor": 0.25}
+ZONES2 = {"root_zone_mm": 2.0, "tip_zone_mm": 2.0, "zone_size_factor": 0.25}
+
+
 def _bending_ladder() -> tuple[Point, ...]:
     """The fast and accurate presets before this study (baseline, accurate_before) and the
     scenes' presets now, then one lever at a time from the baseline (chord steps off, the
-    tangent predictor, the looser Newton tolerance), then mesh, quadrature, element."""
+    tangent predictor, the looser Newton tolerance), then mesh, quadrature, element, and the
+    graded zones at the clamp and the tip."""
     h4 = {"mesh_size_mm": 4.0, **BENDING_STEPS}
     return (
         Point("baseline", {**h4, **P2Q2}, OLD_BENDING_SOLVER),
@@ -198,6 +206,12 @@ def _bending_ladder() -> tuple[Point, ...]:
         Point("hex_h4_q4", {**h4, **P2Q4, **HEX, **LOOSE}, NEW_SOLVER),
         Point("hex_h4_q2", {**h4, **P2Q2, **HEX, **LOOSE}, NEW_SOLVER),
         Point("hex_h2_q4", {"mesh_size_mm": 2.0, **P2Q4, **BENDING_STEPS, **HEX, **LOOSE}, NEW_SOLVER),
+        # the graded zones at the clamp and the tip: the axial size at the two singular planes
+        Point("graded_h4_q2_axial12", {**h4, **P2Q2, **LOOSE, "mesh": {**ZONES1, "axial_size_factor": 3.0}},
+              NEW_SOLVER),
+        Point("graded_h4_q2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES1}, NEW_SOLVER),
+        Point("graded_h4_q2_zone2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES2}, NEW_SOLVER),
+        Point("graded_h2_q2", {"mesh_size_mm": 2.0, **P2Q2, **BENDING_STEPS, **LOOSE, "mesh": ZONES2}, NEW_SOLVER),
     )
 
 
@@ -301,6 +315,8 @@ def extrapolate(f_coarse: float, f_fine: float, ratio: float, p: float, safety: 
 
 
 def _toml_value(v: Any) -> str:
+    if isinstance(v, dict):  # an inline table (a fidelity's mesh keys)
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
@@ -375,6 +391,9 @@ def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | 
                                                       "formulation", "dt_initial", "dt_max")},
                    solver={k: side["solver"]["spec"].get(k)
                            for k in ("rtol", "jacobian_reuse_ratio", "easy_iterations")},
+                   # the axial grid the point meshed (the geometry with the fidelity's own mesh keys)
+                   grid={k: side.get("geometry", {}).get(k)
+                         for k in ("axial_size_factor", "root_zone_mm", "tip_zone_mm", "zone_size_factor")},
                    peak_memory_MiB=round(side.get("memory", {}).get("peak_rss_MiB_sum", 0.0), 1),
                    failed_steps=side.get("failed_steps"))
     return row

@@ -82,10 +82,58 @@ def test_fixation_segment_and_cube_against_hand_computation():
     ({"length_mm": -5.0}, "length_mm"),
     ({"fixation_mm": -1.0}, "fixation_mm = -1.0 must not be negative"),
     ({"cube_mm": float("nan")}, "cube_mm = nan must be a finite number"),
+    ({"root_zone_mm": -1.0}, "root_zone_mm = -1.0 must not be negative"),
+    ({"root_zone_mm": 30.0, "tip_zone_mm": 30.0}, "root_zone_mm \\+ tip_zone_mm = 60.0 must be below length_mm"),
+    ({"zone_size_factor": 3.0, "axial_size_factor": 2.0}, "zone_size_factor = 3.0 must be in"),
 ])
 def test_bad_actuator_dimensions(dims, needle):
     with pytest.raises(GeometryError, match=needle):
         builder("actuator").validate(**dims)
+
+
+def test_graded_zones_refine_the_axis_at_the_clamp_and_at_the_tip_only():
+    """root_zone_mm / tip_zone_mm: the first and last mm of the bending segment meshed at
+    zone_size_factor x mesh_size along the axis (here 1 mm), the rest at axial_size_factor x
+    mesh_size (8 mm); the volumes stay those of the ungraded grid, and refine = 2 halves every
+    axial interval of the graded grid too (nested)."""
+    dims = {"length_mm": 21.0, "cap_mm": 4.0, "fiber_layer_mm": 0.5, "half": True, "axial_size_factor": 2.0,
+            "root_zone_mm": 2.0, "tip_zone_mm": 2.0, "zone_size_factor": 0.25}
+    planes = []
+    for r in (1, 2):
+        mesh, ct, ft, tags = create_mesh("actuator", dims, 4.0, 1, refine=r)
+        dx = ufl.Measure("dx", domain=mesh, subdomain_data=ct)
+        vol = MPI.COMM_WORLD.allreduce(fem.assemble_scalar(fem.form(1.0 * dx(tags.cells["fiber"]))))
+        assert vol == pytest.approx(0.5 * (10.0 ** 2 - 9.0 ** 2) * 21.0, rel=1e-10)
+        x = np.unique(np.round(np.concatenate(MPI.COMM_WORLD.allgather(mesh.geometry.x[:, 0])), 9))
+        planes.append(x)
+    x = planes[0]
+    steps = np.diff(x)
+    zone = ((x[:-1] >= 0.0) & (x[1:] <= 2.0 + 1e-9)) | ((x[:-1] >= 19.0 - 1e-9) & (x[1:] <= 21.0 + 1e-9))
+    middle = (x[:-1] >= 2.0 - 1e-9) & (x[1:] <= 19.0 + 1e-9)
+    assert zone.sum() >= 4 and steps[zone].max() <= 1.0 + 1e-9
+    assert middle.sum() == 3 and steps[middle] == pytest.approx(17.0 / 3.0)  # ceil(17 / 8) intervals
+    assert {0.0, 2.0, 19.0, 21.0} <= set(np.round(x, 9))
+    assert len(planes[1]) == 2 * len(planes[0]) - 1  # every interval halved
+    with pytest.raises(GeometryError, match="root_zone_mm"):
+        builder("actuator").validate(**{**dims, "root_zone_mm": -2.0})
+
+
+def test_a_fidelity_grades_its_own_mesh_and_the_others_keep_theirs():
+    """The DS10 8-10-16 free scene grades its accurate preset only ([fidelity.accurate] mesh =
+    {...}): its mesh has the section planes at 1 and 59 mm and 0.5 mm elements beside them; the
+    fast preset's mesh has neither."""
+    from fem.scene import load_scene
+
+    scene = load_scene("cases/bending/8-10-16_dragon_skin_10_free.toml")
+    planes = {}
+    for name in ("fast", "accurate"):
+        fid = scene.fidelity(name)
+        mesh, _, _, _ = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
+                                    fid.geometry_order)
+        planes[name] = np.unique(np.round(np.concatenate(MPI.COMM_WORLD.allgather(mesh.geometry.x[:, 0])), 9))
+    assert {0.5, 1.0, 59.0, 59.5} <= set(planes["accurate"])
+    assert not {0.5, 1.0, 59.0, 59.5} & set(planes["fast"])
+    assert np.diff(planes["accurate"]).min() == pytest.approx(0.5) and np.diff(planes["fast"]).min() > 4.0
 
 
 def test_bad_dimension_in_a_scene_is_one_line(tmp_path):

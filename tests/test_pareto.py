@@ -149,16 +149,26 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
 
 
 def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
-    """docs/fidelity.md and the scene file state the errors of h4_q2 and h2_q2 as the errors of
-    the DS10 8-10-16 fast and accurate presets: they must be the same fidelity and solver."""
-    from scenes import load_scene
+    """docs/fidelity.md and the scene file state the errors of h4_q2 and graded_h4_q2 as the
+    errors of the DS10 8-10-16 fast and accurate presets: they must mesh the same dimensions
+    with the same fidelity and solver.  The reference levels and the order study keep the
+    ungraded grid they were measured on."""
+    from fem.scene import load_scene
 
     fam = pareto.FAMILIES["bending_free"]
     scenes = {label: load_scene(path) for label, path, _, _ in pareto.jobs("bending_free", fam, tmp_path)}
     case = load_scene(fam.case)
-    for preset, point in (("fast", "h4_q2"), ("accurate", "h2_q2")):
+    for preset, point in (("fast", "h4_q2"), ("accurate", "graded_h4_q2")):
         assert case.fidelity(preset) == scenes[point].fidelity("point"), preset
+        assert case.mesh_geometry(case.fidelity(preset)) == scenes[point].mesh_geometry(scenes[point].fidelity("point"))
         assert case.solver == scenes[point].solver, preset
+    graded = case.mesh_geometry(case.fidelity("accurate"))
+    assert graded["root_zone_mm"] == graded["tip_zone_mm"] == 1.0 and graded["zone_size_factor"] == 0.25
+    for label in ("baseline", "h4_q2", "reference_r1", "reference_r2", "order_r1"):
+        dims = scenes[label].mesh_geometry(scenes[label].fidelity("point"))
+        assert dims.get("root_zone_mm", 0.0) == 0.0 == dims.get("tip_zone_mm", 0.0), label
+    fast12 = scenes["graded_h4_q2_axial12"]
+    assert fast12.mesh_geometry(fast12.fidelity("point"))["axial_size_factor"] == 3.0
     before = scenes["baseline"]
     assert before.fidelity("point").newton_rtol == 0.0 and before.solver.jacobian_reuse_ratio == 0.2
 
