@@ -9,6 +9,9 @@ For every scene family (``FAMILIES``):
    observed order p solves (f1 - f2) / (f2 - f3) = (1 - 2^-p) / (2^-p - 3^-p); the
    Richardson-extrapolated value is f3 + (f3 - f2) / ((3/2)^p - 1) and its error estimate is
    the grid-convergence index 1.25 |f_inf - f3| (Roache's safety factor for three grids).
+   Where refine = 3 is out of reach (the bending families, the six-chamber cuff), two levels
+   are extrapolated at the order of an ``OrderStudy`` (a smaller model with the same section and
+   grid, at refine 1, 2, 3), with the two-grid safety factor 3.
 2. **The ladder.**  Points that vary the mesh (size, refinement), the element, the quadrature
    degree, the Newton tolerance and the step control.  Each point records wall time, DOFs, Newton
    iterations (total, median per accepted step), peak memory and its error against f_inf.
@@ -224,6 +227,21 @@ SHORT = OrderStudy(
     key="angle_deg_at_40kPa", qois=short_qois)
 SHORT_HEX = dataclasses.replace(SHORT, name="bending_short_segment_hex", fidelity=HEX)
 
+# The cuff families stop at 120 mmHg (the hold and the release retrace the rise).  The cycle's
+# 44 equal steps are the cuff scenes' presets' (the cycle plots); the big steps the ladder's.
+CUFF_STOP = '[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n'
+CUFF_CYCLE_STEPS = {"dt_initial": 0.022727, "dt_min": 1e-4, "dt_max": 0.022727}
+# The periodic chamber on a 16 mm grid at refine 1, 2, 3 (3,483 / 22,851 / 71,787 DOFs): the order
+# study of the periodic chamber and of Model A (its own 16 mm, so both families share its runs)
+PERIODIC_H16 = OrderStudy(case="cases/cuff/periodic_chamber_sylgard184.toml", name="cuff_periodic_h16",
+                          overlay=CUFF_STOP, key="inflation_mm_at_120mmHg", qois=cuff_qois,
+                          fidelity={"mesh_size_mm": 16.0})
+PERIODIC_WHY = ("refine = 3 of the 8 mm grid is 189,219 DOFs (refine 1, 2: 8,883, 59,715), some 40 min on 2 "
+                "ranks; the same chamber on a 16 mm grid observes the order at refine 1, 2, 3")
+MODEL_A_WHY = ("refine = 3 of the 16 mm grid is about 5e5 P2 DOFs (refine 1, 2: 22,587, 154,875): beyond MUMPS "
+               "on this machine for a path of some 100 factorizations, and GAMG does not converge on the cuff "
+               "(results/scaling)")
+
 FAMILIES: dict[str, Family] = {
     "bending_free": Family(
         case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
@@ -239,17 +257,40 @@ FAMILIES: dict[str, Family] = {
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BENDING_WHY),
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
-        grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS},
-        overlay='[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n',
+        grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
         ladder=(
-            Point("baseline", {"mesh_size_mm": 4.0, **P2Q2, "dt_initial": 0.022727, "dt_min": 1e-4,
-                               "dt_max": 0.022727}),
+            Point("baseline", {"mesh_size_mm": 4.0, **P2Q2, **CUFF_CYCLE_STEPS}),
             Point("fast", preset="fast"),
             Point("accurate", preset="accurate"),
             *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
               for h in (8, 6, 4)),
         ),
         reference_solver={"rtol": 1e-9}),
+    # One inner chamber of the row (the reduced model of Model B): the cuff chamber's grid and
+    # ladder, two levels at the order study's order; its scenes run the coarse preset (8 mm, the
+    # cycle's 44 steps), kept as baseline.
+    "cuff_periodic": Family(
+        case="cases/cuff/periodic_chamber_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
+        grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
+        ladder=(
+            Point("baseline", {"mesh_size_mm": 8.0, **P2Q2, **CUFF_CYCLE_STEPS}),
+            Point("fast", preset="fast"),
+            Point("accurate", preset="accurate"),
+            *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
+              for h in (8, 4)),
+        ),
+        reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=PERIODIC_WHY),
+    # The six-chamber cuff, Model A (quarter): two levels of a 16 mm grid, the order from the
+    # periodic chamber on the same grid (the same layers and the same chamber section).
+    "cuff_modelA": Family(
+        case="cases/cuff/cuffA_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
+        grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
+        ladder=(
+            Point("baseline", {"mesh_size_mm": 8.0, **P2Q2, **CUFF_CYCLE_STEPS}),
+            *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
+              for h in (16, 8)),
+        ),
+        reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=MODEL_A_WHY),
 }
 LEVELS = (1, 2, 3)
 

@@ -238,3 +238,39 @@ def test_an_order_study_row_of_the_block_family_reads_the_study_quantities():
     assert set(cross) >= {"angle_deg_at_40kPa"} and "p180_kPa" not in cross
     with pytest.raises(KeyError, match="block_force_N"):
         pareto.record("reference_r2", rec, fam, None)  # a reference level is read for the block force
+
+
+def test_the_cuff_families_baselines_are_the_shipped_default_and_model_a_borrows_the_periodic_order(tmp_path):
+    """The periodic chamber and Model A run the coarse preset by default: each family's baseline
+    must be that preset as shipped (the wall-time ratios are against it).  Both take their order
+    from the periodic chamber on a 16 mm grid (Model A's own; the same layers and chamber section)
+    at refine 1, 2, 3, from the same runs: the two families write the same scene text for them.
+    On an exact expansion of order 2 Model A's two levels extrapolate exactly, with Roache's
+    two-grid factor 3."""
+    from scenes import load_scene
+
+    for name in ("cuff_periodic", "cuff_modelA"):
+        fam = pareto.FAMILIES[name]
+        case = load_scene(fam.case)
+        assert case.default_fidelity == "coarse", name
+        jobs = {label: path for label, path, _, _ in pareto.jobs(name, fam, tmp_path)}
+        base = load_scene(jobs["baseline"])
+        assert base.fidelity("point") == case.fidelity("coarse"), name
+        assert [s.qoi for s in base.stop] == ["pressure_mmHg"], name
+    fam = pareto.FAMILIES["cuff_modelA"]
+    jobs = {label: path for label, path, _, _ in pareto.jobs("cuff_modelA", fam, tmp_path)}
+    periodic = {label: path for label, path, _, _ in pareto.jobs("cuff_periodic", pareto.FAMILIES["cuff_periodic"],
+                                                                  tmp_path / "p")}
+    for r in pareto.LEVELS:
+        assert jobs[f"order_r{r}"].read_text() == periodic[f"order_r{r}"].read_text()
+    assert load_scene(periodic["reference_r2"]).fidelity("point").mesh_size_mm == 8.0
+    order = load_scene(jobs["order_r3"])
+    assert order.geometry["periodic"] is True and order.fidelity("point").mesh_size_mm == 16.0
+    assert order.fidelity("point").refine == 3 and load_scene(jobs["reference_r2"]).fidelity("point").refine == 2
+    exact = {r: 20.0 - 4.0 / r ** 2 for r in pareto.LEVELS}  # f(h) = f_inf - c h^2, h = 1 / r
+    rows = [{"label": f"order_r{r}", "inflation_mm_at_120mmHg": exact[r]} for r in pareto.LEVELS]
+    rows += [{"label": f"reference_r{r}", "inflation_mm_at_120mmHg": 25.0 - 6.0 / r ** 2, "dofs": r, "wall_s": 1.0}
+             for r in (1, 2)]
+    ref = pareto.analyse("cuff_modelA", fam, rows)["reference"]
+    assert ref["order_from"] == "cuff_periodic_h16" and ref["observed_order"] == pytest.approx(2.0, rel=1e-8)
+    assert ref["extrapolated"] == pytest.approx(25.0, rel=1e-10) and ref["safety_factor"] == 3.0
