@@ -242,6 +242,16 @@ MODEL_A_WHY = ("refine = 3 of the 16 mm grid is about 5e5 P2 DOFs (refine 1, 2: 
                "on this machine for a path of some 100 factorizations, and GAMG does not converge on the cuff "
                "(results/scaling)")
 
+
+def _cuff_ladder(baseline_mm: float, big_mm: tuple[int, ...], presets: tuple[str, ...]) -> tuple[Point, ...]:
+    """A cuff family's ladder: ``baseline`` (the cycle's 44 steps at ``baseline_mm``, q2, the scene's
+    own solver), its own ``presets``, and the big steps with the new solver at each of
+    ``big_mm``."""
+    return (Point("baseline", {"mesh_size_mm": baseline_mm, **P2Q2, **CUFF_CYCLE_STEPS}),
+            *(Point(name, preset=name) for name in presets),
+            *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
+              for h in big_mm))
+
 FAMILIES: dict[str, Family] = {
     "bending_free": Family(
         case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
@@ -258,13 +268,7 @@ FAMILIES: dict[str, Family] = {
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
-        ladder=(
-            Point("baseline", {"mesh_size_mm": 4.0, **P2Q2, **CUFF_CYCLE_STEPS}),
-            Point("fast", preset="fast"),
-            Point("accurate", preset="accurate"),
-            *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
-              for h in (8, 6, 4)),
-        ),
+        ladder=_cuff_ladder(4.0, (8, 6, 4), ("fast", "accurate")),
         reference_solver={"rtol": 1e-9}),
     # One inner chamber of the row (the reduced model of Model B): the cuff chamber's grid and
     # ladder, two levels at the order study's order; its scenes run the coarse preset (8 mm, the
@@ -272,24 +276,14 @@ FAMILIES: dict[str, Family] = {
     "cuff_periodic": Family(
         case="cases/cuff/periodic_chamber_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
-        ladder=(
-            Point("baseline", {"mesh_size_mm": 8.0, **P2Q2, **CUFF_CYCLE_STEPS}),
-            Point("fast", preset="fast"),
-            Point("accurate", preset="accurate"),
-            *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
-              for h in (8, 4)),
-        ),
+        ladder=_cuff_ladder(8.0, (8, 4), ("fast", "accurate")),
         reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=PERIODIC_WHY),
     # The six-chamber cuff, Model A (quarter): two levels of a 16 mm grid, the order from the
     # periodic chamber on the same grid (the same layers and the same chamber section).
     "cuff_modelA": Family(
         case="cases/cuff/cuffA_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
-        ladder=(
-            Point("baseline", {"mesh_size_mm": 8.0, **P2Q2, **CUFF_CYCLE_STEPS}),
-            *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
-              for h in (16, 8)),
-        ),
+        ladder=_cuff_ladder(8.0, (16, 8), ()),
         reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=MODEL_A_WHY),
 }
 LEVELS = (1, 2, 3)
