@@ -249,19 +249,20 @@ def test_the_cuff_families_baselines_are_the_shipped_default_and_model_a_borrows
     two-grid factor 3."""
     from scenes import load_scene
 
+    made = {}
     for name in ("cuff_periodic", "cuff_modelA"):
         fam = pareto.FAMILIES[name]
         case = load_scene(fam.case)
         assert case.default_fidelity == "coarse", name
-        jobs = {label: path for label, path, _, _ in pareto.jobs(name, fam, tmp_path)}
-        base = load_scene(jobs["baseline"])
+        # each family into its own folder, so the order levels' texts below are two files, not one
+        made[name] = {label: path for label, path, _, _ in pareto.jobs(name, fam, tmp_path / name)}
+        base = load_scene(made[name]["baseline"])
         assert base.fidelity("point") == case.fidelity("coarse"), name
         assert [s.qoi for s in base.stop] == ["pressure_mmHg"], name
     fam = pareto.FAMILIES["cuff_modelA"]
-    jobs = {label: path for label, path, _, _ in pareto.jobs("cuff_modelA", fam, tmp_path)}
-    periodic = {label: path for label, path, _, _ in pareto.jobs("cuff_periodic", pareto.FAMILIES["cuff_periodic"],
-                                                                  tmp_path / "p")}
+    jobs, periodic = made["cuff_modelA"], made["cuff_periodic"]
     for r in pareto.LEVELS:
+        assert jobs[f"order_r{r}"] != periodic[f"order_r{r}"]
         assert jobs[f"order_r{r}"].read_text() == periodic[f"order_r{r}"].read_text()
     assert load_scene(periodic["reference_r2"]).fidelity("point").mesh_size_mm == 8.0
     order = load_scene(jobs["order_r3"])
