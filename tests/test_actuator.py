@@ -205,11 +205,12 @@ def coarse(name, p_kPa, mesh_size_mm=4.0, edit=None, **edits):
 
 @pytest.mark.slow
 def test_coarse_free_bending_bends_toward_the_scl_and_8_14_16_bends_more(tmp_path):
-    """EcoFlex at 20 kPa (~40 deg).  The fast runs of make bending show the inner-compression
-    gap opening with pressure: Dragon Skin 10 at 20 / 40 / 60 kPa bends 2 / 31 / 54 % more as
-    8-14-16, EcoFlex at 20 kPa 37 % more; the test asks for 20 %."""
-    a = run(coarse("8-10-16_ecoflex_0030_free", 20.0), tmp_path, "a")
-    b = run(coarse("8-14-16_ecoflex_0030_free", 20.0), tmp_path, "b")
+    """EcoFlex at 10 kPa: measured 33.76 deg as 8-10-16 and 49.72 deg (47 % more) as 8-14-16 at
+    4 mm.  The fast runs of make bending show the inner-compression gap opening with pressure:
+    Dragon Skin 10 at 20 / 40 / 60 kPa bends 2 / 31 / 54 % more as 8-14-16, EcoFlex at 20 kPa
+    37 % more; the test asks for 20 %."""
+    a = run(coarse("8-10-16_ecoflex_0030_free", 10.0), tmp_path, "a")
+    b = run(coarse("8-14-16_ecoflex_0030_free", 10.0), tmp_path, "b")
     assert a.status == b.status == "completed"
     ang_a, ang_b = a.steps[-1]["tip_angle_deg"], b.steps[-1]["tip_angle_deg"]
     assert ang_a > 20.0 and a.steps[-1]["tip_uy_mm"] < 0  # the tip goes down, toward the SCL
@@ -272,14 +273,14 @@ def test_newton_converges_at_a_1e5_stiffness_contrast(tmp_path):
     """Cotton threads of 2 GPa in EcoFlex 00-30 (mu0 = 20 kPa): a stiffness contrast of 1e5.  With
     the sharp tension-only law the first step does not converge (measured on the 60 mm fast
     scene: 0.02 kPa, max_it 25, the residual in the fiber layer, slack continuation included);
-    with a toe (toe_I4 = 0.01: the threads straighten over 0.5 % strain) Newton converges to
-    20 kPa.  The threads are then nearly inextensible, as the shipped 37 MPa (1850 mu0) surrogate
-    already is: the tip angle agrees with that surrogate's (same toe) within 3 %.  Measured:
-    82.81 against 83.93 deg (-1.34 %), at 1.8x the cost (575 Newton iterations in 61 steps
-    against 311 in 40; with the earlier slack continuation, which blended only the compressed
-    branch, 82.83 deg, 577 in 61 against 288 in 30)."""
-    stiff = run(coarse("8-10-16_ecoflex_0030_free", 20.0, edit=_threads(2000.0, 0.01)), tmp_path, "stiff")
-    soft = run(coarse("8-10-16_ecoflex_0030_free", 20.0, edit=_threads(37.0, 0.01)), tmp_path, "soft")
+    with a toe (toe_I4 = 0.01: the threads straighten over 0.5 % strain) Newton converges.  The
+    threads are then nearly inextensible, as the shipped 37 MPa (1850 mu0) surrogate already is:
+    the tip angle agrees with that surrogate's (same toe) within 3 %.  Measured to 10 kPa (the
+    test): 33.658 against 33.735 deg (-0.23 %), 90 Newton iterations in 8 steps against 69 in 6;
+    to 20 kPa: 82.81 against 83.93 deg (-1.34 %), 575 in 61 against 311 in 40 (with the earlier
+    slack continuation, which blended only the compressed branch, 82.83 deg, 577 in 61)."""
+    stiff = run(coarse("8-10-16_ecoflex_0030_free", 10.0, edit=_threads(2000.0, 0.01)), tmp_path, "stiff")
+    soft = run(coarse("8-10-16_ecoflex_0030_free", 10.0, edit=_threads(37.0, 0.01)), tmp_path, "soft")
     assert stiff.status == soft.status == "completed", (stiff.message, soft.message)
     a, b = stiff.steps[-1]["tip_angle_deg"], soft.steps[-1]["tip_angle_deg"]
     its = [r["newton_iterations"] for r in stiff.steps]

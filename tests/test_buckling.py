@@ -123,11 +123,12 @@ def test_half_model_finds_the_sideways_mode_by_antisymmetry(tmp_path):
 
 @pytest.mark.slow
 def test_sphere_pressure_maximum_is_a_limit_point(tmp_path):
-    """The thick neo-Hookean sphere's pressure maximum.  Volume control passes it: the
-    displacement block's lowest eigenvalue crosses zero once, classified a limit point, where
-    the pressure peaks (the vertex of the parabola through the three steps around the largest
-    pressure; measured 0.2 % of the path apart).  Pressure control stops short of it and says
-    that the path ends at a critical point, not at a solver failure."""
+    """The thick neo-Hookean sphere's pressure maximum.  Volume control passes it and follows
+    the 1D radial solution on both sides; the displacement block's lowest eigenvalue crosses
+    zero once, classified a limit point, where the pressure peaks (the vertex of the parabola
+    through the three steps around the largest pressure; measured 0.2 % of the path apart).
+    Pressure control asked beyond it stops short of it and says that the path ends at a
+    critical point, not at a solver failure."""
     def on(d):
         d.setdefault("solver", {})["stability_eigenvalues"] = 2
 
@@ -138,6 +139,10 @@ def test_sphere_pressure_maximum_is_a_limit_point(tmp_path):
     t = np.array([r["t"] for r in vc.steps])
     p = np.array([r["pressure_kPa"] for r in vc.steps])
     i = int(p.argmax())
+    assert 0 < i < len(p) - 1 and p[-1] < p[i] - 2.0  # rises, peaks, falls
+    # Within the solver core's fast-fidelity bound (0.5 %) all the way: measured 3.4e-3 at the
+    # maximum, 4.8e-3 at the end (inner stretch 2.15, the wall thinned to 0.6 of its thickness).
+    assert vc.error_rel < 5e-3
     a2, a1, _ = np.polyfit(t[i - 1:i + 2], p[i - 1:i + 2], 2)
     assert abs(c["t"] - (-a1 / (2 * a2))) < 0.005
     pc = run(variant("sphere_pressure_limit", on), tmp_path, "pc")

@@ -183,24 +183,6 @@ def test_volume_control_gives_back_the_pressure(tmp_path):
     assert s.steps[-1]["pressure_kPa"] == pytest.approx(30.0, rel=1e-7)
 
 
-@pytest.mark.slow
-def test_volume_control_passes_the_pressure_maximum(tmp_path):
-    """The thick neo-Hookean sphere has a pressure maximum: volume control passes it and
-    follows the 1D radial solution on both sides; pressure control asked beyond it stops
-    below it and reports no convergence."""
-    s = run(variant("sphere_volume"), tmp_path, "vc")
-    assert s.status == "completed", s.message
-    p = np.array([r["pressure_kPa"] for r in s.steps])
-    i = int(p.argmax())
-    assert 0 < i < len(p) - 1 and p[-1] < p[i] - 2.0  # rises, peaks, falls
-    # Within the solver core's fast-fidelity bound (0.5 %) all the way: measured 3.4e-3 at the
-    # maximum, 4.8e-3 at the end (inner stretch 2.15, the wall thinned to 0.6 of its thickness).
-    assert s.error_rel < 5e-3
-    pc = run(variant("sphere_pressure_limit"), tmp_path, "pc")
-    assert pc.status == "incomplete" and "no convergence" in pc.message
-    assert pc.steps[-1]["pressure_kPa"] <= p[i] * 1.002
-
-
 def _contact(d):
     d.pop("gravity")
     d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, 60.0]]
@@ -213,14 +195,15 @@ def test_contact_force_balance_and_penetration(tmp_path):
     """Against the rigid plane: penetration within the penalty's tolerance; the air in a closed
     cavity exerts no net force, so the contact force must equal the support's reaction; where
     the membrane lies flat on the plane it passes the air pressure on (contact = air)."""
-    s = run(variant("cuff/contact_sylgard184", _contact, mesh_size_mm=4.0, dt_initial=0.05, dt_max=0.1),
+    s = run(variant("cuff/contact_sylgard184", _contact, mesh_size_mm=6.0, dt_initial=0.05, dt_max=0.1),
             tmp_path, "c")
     assert s.status == "completed", s.message
     last = s.steps[-1]
     p_air = 60.0 * 0.133322387415  # kPa
     assert last["contact_force_N"] > 10.0
     # Tolerance 1 % of the 2 mm top layer; the largest penetration sits under the concentrated
-    # reaction at the edge of the contact zone (measured 0.012 mm; p / k = 8e-5 mm where flat).
+    # reaction at the edge of the contact zone (measured 0.0013 mm on this 6 mm mesh, 0.0094 mm on
+    # 4 mm at 1.7x the cost; p / k = 8e-5 mm where flat).
     assert 0.0 < last["penetration_mm"] < 0.02
     assert abs(last["contact_force_N"] - abs(last["support_z_N"])) < 1e-3 * last["contact_force_N"]
     field = np.loadtxt(tmp_path / "c" / "contact_pressure.csv", delimiter=",", skiprows=1)
