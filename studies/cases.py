@@ -45,8 +45,14 @@ def shipped_cases() -> list[str]:
 
 
 def cheapest_fidelity(case: str) -> str:
+    """The fidelity with the largest elements (mesh_size_mm / refine); of equal ones the scene's
+    default (the cuff's fast and coarse share the 8 mm grid, fast with the looser Newton)."""
     scene = load_scene(CASES / f"{case}.toml")
-    return max(scene.fidelities, key=lambda k: (scene.fidelities[k].mesh_size_mm, k == scene.default_fidelity))
+
+    def size(k: str) -> float:
+        return scene.fidelities[k].mesh_size_mm / scene.fidelities[k].refine
+
+    return max(scene.fidelities, key=lambda k: (size(k), k == scene.default_fidelity))
 
 
 def key_spec(case: str) -> tuple[str, str]:

@@ -35,7 +35,7 @@ def runs_wanted() -> dict[str, tuple[Path, str]]:
     out: dict[str, tuple[Path, str]] = {}
     for sil in SILICONES:
         chamber = CASES / ("base_cycle.toml" if sil == "sylgard184" else f"chamber_{sil}.toml")
-        out[f"chamber_{sil}"] = (chamber, "fast")
+        out[f"chamber_{sil}"] = (chamber, "fine")  # 4 mm: the mesh comparison
         out[f"chamber_coarse_{sil}"] = (chamber, "coarse")
         for m in "AB":
             out[f"cuff{m}_{sil}"] = (CASES / f"cuff{m}_{sil}.toml", "coarse")
@@ -109,14 +109,14 @@ def reduction(records: dict[str, dict[str, Any]], out: Path) -> dict[str, Any]:
            "clamped_chamber_vs_cuff": {s: pair(f"chamber_coarse_{s}", f"cuffB_{s}") for s in SILICONES},
            "shell_support": pair("shell_chamber_sylgard184", "shell_cuffB_sylgard184"),
            "model_A_vs_B": {s: pair(f"cuffB_{s}", f"cuffA_{s}") for s in SILICONES},
-           "mesh_fast_vs_coarse": {s: pair(f"chamber_{s}", f"chamber_coarse_{s}") for s in SILICONES}}
+           "mesh_fine_vs_coarse": {s: pair(f"chamber_{s}", f"chamber_coarse_{s}") for s in SILICONES}}
     (out / "reduction.json").write_text(json.dumps(res, indent=1))
     return res
 
 
 def agreement(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """Bland-Altman and ICC(3,1) of the inflation over the cycle between two series: the fast
-    and coarse chamber (two fidelities) and Model A vs Model B, the second interpolated onto
+    """Bland-Altman and ICC(3,1) of the inflation over the cycle between two series: the fine
+    (4 mm) and coarse (8 mm) chamber and Model A vs Model B, the second interpolated onto
     the first one's times."""
     import dataclasses
 
@@ -124,7 +124,7 @@ def agreement(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
     res: dict[str, Any] = {}
     for sil in SILICONES:
-        for label, a, b in (("fidelity_fast_vs_coarse", f"chamber_{sil}", f"chamber_coarse_{sil}"),
+        for label, a, b in (("fidelity_fine_vs_coarse", f"chamber_{sil}", f"chamber_coarse_{sil}"),
                             ("model_A_vs_B", f"cuffA_{sil}", f"cuffB_{sil}")):
             ha, hb = runs.get(a, {}).get("history", []), runs.get(b, {}).get("history", [])
             if len(ha) < 3 or len(hb) < 3 or ha[-1]["t"] != hb[-1]["t"]:

@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     fab = fabric_table(top, sweeps["cuff_fabric"])
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "layers.json").write_text(json.dumps(
-        {"what": "max deformation (inflation) at 120 mmHg, fast fidelity, 1 rank per run",
+        {"what": "max deformation (inflation) at 120 mmHg, fine fidelity (4 mm), 1 rank per run",
          "top_layer": top, "fabric": fab,
          "wall_s_total": sum(s["wall_s_total"] for s in sweeps.values())}, indent=1))
     (args.out / "layers.md").write_text(markdown(top, fab))

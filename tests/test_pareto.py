@@ -108,8 +108,11 @@ def test_overlay_is_a_loadable_scene_with_the_point_fidelity(tmp_path):
     fid = scene.fidelity("point")
     assert fid.refine == 3 and fid.quadrature_degree == 4 and scene.solver.rtol == 1e-9
     assert [s.qoi for s in scene.stop] == ["pressure_mmHg"]
+    # the baseline is the fast preset before the front was measured, shipped now as fine (4 mm);
+    # the presets fast and accurate are points of the ladder by name
     base = load_scene(next(j for j in jobs if j[0] == "baseline")[1])
-    assert base.fidelity("fast") == load_scene(fam.case).fidelity("fast")
+    assert base.fidelity("point") == load_scene(fam.case).fidelity("fine")
+    assert {"fast", "accurate"} <= set(labels)
 
 
 @pytest.mark.slow
