@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.only is not None and name not in args.only:
             continue
         print(f"[leg] {name}: {scene} ({fid}, {args.np} ranks)", flush=True)
-        runs[name] = load_record(scene, args.out / name) or run_case(scene, args.out / name, fid, args.np)
+        runs[name] = load_record(scene, args.out / name, fid) or run_case(scene, args.out / name, fid, args.np)
         r = runs[name]
         how = "reused" if r.get("resumed") else f"{r['wall_s']:.0f} s"
         print(f"[leg]   {r.get('status', r.get('error'))}: {r.get('message', '')} ({how})", flush=True)

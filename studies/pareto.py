@@ -241,6 +241,8 @@ PERIODIC_WHY = ("refine = 3 of the 8 mm grid is 189,219 DOFs (refine 1, 2: 8,883
 MODEL_A_WHY = ("refine = 3 of the 16 mm grid is about 5e5 P2 DOFs (refine 1, 2: 22,587, 154,875): beyond MUMPS "
                "on this machine for a path of some 100 factorizations, and GAMG does not converge on the cuff "
                "(results/scaling)")
+MODEL_B_WHY = ("refine = 3 of the 16 mm grid is some 4.5e5 P2 DOFs, as Model A's: beyond MUMPS on this machine for "
+               "a path of some 100 factorizations, and GAMG does not converge on the cuff (results/scaling)")
 
 
 def _cuff_ladder(baseline_mm: float, big_mm: tuple[int, ...], presets: tuple[str, ...]) -> tuple[Point, ...]:
@@ -285,6 +287,14 @@ FAMILIES: dict[str, Family] = {
         grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
         ladder=_cuff_ladder(8.0, (16, 8), ()),
         reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=MODEL_A_WHY),
+    # Model B (one inlet per chamber; equal pressure, as here, is Model A's load without its
+    # channels): Model A's grid and order, its reduced model the periodic chamber.  The 8 mm grid
+    # with the big steps is left out: on Model A it cost 1.04x the baseline for the same answer.
+    "cuff_modelB": Family(
+        case="cases/cuff/cuffB_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
+        grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
+        ladder=_cuff_ladder(8.0, (16,), ()),
+        reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=MODEL_B_WHY),
 }
 LEVELS = (1, 2, 3)
 

@@ -53,11 +53,13 @@ def read_sidecar(out: Path) -> dict[str, Any] | None:
         return None
 
 
-def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
+def load_record(scene: Path, out: Path, fidelity: str | None = None) -> dict[str, Any] | None:
     """The record of an earlier run of this very scene into ``out``, or into ``<out>.incomplete``
     where a run that ended short is kept (a study that was cut off resumes from its finished
     runs), or None.  The very scene: its resolved data (``extends`` followed), so a change in a
-    scene it extends runs it again, and an edit of its comments does not."""
+    scene it extends runs it again, and an edit of its comments does not.  Of the fidelities only
+    the one the run used counts (editing another preset changes nothing the run computed); given
+    ``fidelity``, the run must have used that one, and the scene's default does not count."""
     from scenes import SceneError, load_scene_data
 
     out = result_dir(out)
@@ -66,9 +68,23 @@ def load_record(scene: Path, out: Path) -> dict[str, Any] | None:
         data = json.loads(json.dumps(load_scene_data(Path(scene))[0]))
     except (OSError, ValueError, SceneError):
         return None
-    if side.get("scene_data") != data:
+    used = (side.get("fidelity") or {}).get("name")
+    if fidelity is not None and used != fidelity:
+        return None
+    if run_inputs(side.get("scene_data"), used, fidelity) != run_inputs(data, used, fidelity):
         return None
     return folder_record(scene, out, side)
+
+
+def run_inputs(data: Any, used: str | None, requested: str | None) -> Any:
+    """A scene's resolved data as far as a run of fidelity ``used`` depends on it: the other
+    presets dropped, and the default's name too when the fidelity was asked for by name."""
+    if not isinstance(data, dict) or used is None:
+        return data
+    data = {**data, "fidelity": {used: (data.get("fidelity") or {}).get(used)}}
+    if requested is not None:
+        data["scene"] = {k: v for k, v in (data.get("scene") or {}).items() if k != "fidelity"}
+    return data
 
 
 def folder_record(scene: Path, out: Path, side: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -88,10 +104,11 @@ def run_many(jobs: list[tuple[Path, Path]] | list[tuple[Path, Path, str]], fidel
              render: bool = False) -> list[dict[str, Any]]:
     """Run (scene, out) pairs, or (scene, out, fidelity) triples, on ``workers`` local slots;
     records in the order given.  A job whose ``out`` already holds a finished run of the same
-    scene text is not run again."""
+    resolved scene at the same fidelity is not run again (``load_record``)."""
     def one(job: tuple) -> dict[str, Any]:
         scene, out, *own = job
-        rec = load_record(scene, out) or run_case(scene, out, own[0] if own else fidelity, ranks, fields, render)
+        fid = own[0] if own else fidelity
+        rec = load_record(scene, out, fid) or run_case(scene, out, fid, ranks, fields, render)
         report(f"  {out.name}: {rec.get('status', rec.get('error'))} ({rec['wall_s']:.0f} s)")
         return rec
 

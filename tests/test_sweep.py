@@ -285,3 +285,31 @@ def test_a_finished_run_resumes_only_for_the_same_resolved_scene(tmp_path):
     assert load_record(child, out)["resumed"]
     parent.write_text(parent.read_text().replace("outer_radius_mm = 20.0", "outer_radius_mm = 21.0"))
     assert load_record(child, out) is None
+
+
+def test_a_finished_run_resumes_when_another_preset_changes_but_not_its_own(tmp_path):
+    """Of the fidelities only the run's own counts: a changed accurate preset (or default) finds
+    the fast run again; a changed fast preset, or asking for accurate, runs again."""
+    from scenes import load_scene_data
+    from studies.runner import load_record
+
+    parent = tmp_path / "parent.toml"
+    text = (ROOT / "cases" / "tube_neohooke.toml").read_text()
+    parent.write_text(text)
+    child = tmp_path / "child.toml"
+    child.write_text(f'[scene]\nextends = "{parent}"\nname = "child"\n')
+    out = tmp_path / "run"
+    out.mkdir()
+    side = {"scene_data": json.loads(json.dumps(load_scene_data(child)[0])), "fidelity": {"name": "fast"},
+            "status": "completed", "message": "completed", "wall_s": {"total_s": 1.0, "solve_s": 1.0},
+            "mesh": {"dofs": 10}, "newton_iterations_total": 3, "steps": 1, "ranks": 1}
+    (out / "sidecar.json").write_text(json.dumps(side))
+    (out / "history.json").write_text(json.dumps({"steps": []}))
+    assert load_record(child, out, "fast")["resumed"]
+    assert load_record(child, out, "accurate") is None
+    parent.write_text(text.replace("mesh_size_mm = 0.8", "mesh_size_mm = 0.7"))  # the accurate preset
+    assert load_record(child, out, "fast")["resumed"] and load_record(child, out)["resumed"]
+    parent.write_text(text.replace('fidelity = "fast"', 'fidelity = "accurate"', 1))  # the default
+    assert load_record(child, out, "fast")["resumed"] and load_record(child, out) is None
+    parent.write_text(text.replace("mesh_size_mm = 1.6", "mesh_size_mm = 1.5"))  # the run's own preset
+    assert load_record(child, out, "fast") is None
