@@ -16,13 +16,15 @@ For every scene family (``FAMILIES``):
    degree, the Newton tolerance and the step control.  Each point records wall time, DOFs, Newton
    iterations (total, median per accepted step), peak memory and its error against f_inf.
 3. **The presets.**  The case's own ``fast`` and ``accurate`` fidelities (``baseline`` is
-   ``fast`` as it was before this study re-chose it, kept as a point) run in the same invocation
-   on the same ranks, so every wall-time target is also a ratio against ``baseline``.
+   ``fast`` as it was before this study re-chose it, or the scene's default, kept as a point) run
+   in the same invocation on the same ranks, so every wall-time target is also a ratio against
+   ``baseline``.
 
 Every point runs as its own ``mpirun -n NP python -m fem run`` on an overlay scene written to
 ``results/pareto/scenes/<family>/<point>.toml``, one at a time (the wall times are not shared
-with another run).  A point whose folder already holds a finished run of the same scene text is
-read, not rerun.  Files: ``results/pareto/<family>.json``, ``<family>.png`` (error against wall
+with another run).  A point whose folder already holds a finished run of the same resolved scene
+is read, not rerun (``studies.runner.load_record``: an edit of a preset the point does not run
+does not count).  Files: ``results/pareto/<family>.json``, ``<family>.png`` (error against wall
 time, log-log, the measured front, fast / accurate / baseline marked) and ``summary.md``.
 
 Each family models only what its quantities need: the free-bending ramp stops at 185 deg, the
@@ -287,9 +289,9 @@ FAMILIES: dict[str, Family] = {
         grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
         ladder=_cuff_ladder(8.0, (16, 8), ()),
         reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=MODEL_A_WHY),
-    # Model B (one inlet per chamber; equal pressure, as here, is Model A's load without its
-    # channels): Model A's grid and order, its reduced model the periodic chamber.  The 8 mm grid
-    # with the big steps is left out: on Model A it cost 1.04x the baseline for the same answer.
+    # Model B (separate chambers, one inlet each; Model A's chambers without the channels that
+    # join them): Model A's grid and order; the periodic chamber is its reduced model.  The 8 mm
+    # grid with the big steps is left out: on Model A it cost 1.04x the baseline for the same answer.
     "cuff_modelB": Family(
         case="cases/cuff/cuffB_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,

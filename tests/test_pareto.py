@@ -243,17 +243,17 @@ def test_an_order_study_row_of_the_block_family_reads_the_study_quantities():
         pareto.record("reference_r2", rec, fam, None)  # a reference level is read for the block force
 
 
-def test_the_cuff_families_baselines_are_the_shipped_default_and_model_a_borrows_the_periodic_order(tmp_path):
-    """The periodic chamber and Model A run the coarse preset by default: each family's baseline
-    must be that preset as shipped (the wall-time ratios are against it).  Both take their order
-    from the periodic chamber on a 16 mm grid (Model A's own; the same layers and chamber section)
-    at refine 1, 2, 3, from the same runs: the two families write the same scene text for them.
-    On an exact expansion of order 2 Model A's two levels extrapolate exactly, with Roache's
-    two-grid factor 3."""
+def test_the_cuff_families_baselines_are_the_shipped_default_and_models_a_b_borrow_the_periodic_order(tmp_path):
+    """The periodic chamber and Models A and B run the coarse preset by default: each family's
+    baseline must be that preset as shipped (the wall-time ratios are against it).  All three
+    take their order from the periodic chamber on a 16 mm grid (the models' own; the same layers
+    and chamber section) at refine 1, 2, 3, from the same runs: the families write the same
+    scene text for them.  On an exact expansion of order 2 Model A's two levels extrapolate
+    exactly, with Roache's two-grid factor 3."""
     from scenes import load_scene
 
     made = {}
-    for name in ("cuff_periodic", "cuff_modelA"):
+    for name in ("cuff_periodic", "cuff_modelA", "cuff_modelB"):
         fam = pareto.FAMILIES[name]
         case = load_scene(fam.case)
         assert case.default_fidelity == "coarse", name
@@ -265,8 +265,9 @@ def test_the_cuff_families_baselines_are_the_shipped_default_and_model_a_borrows
     fam = pareto.FAMILIES["cuff_modelA"]
     jobs, periodic = made["cuff_modelA"], made["cuff_periodic"]
     for r in pareto.LEVELS:
-        assert jobs[f"order_r{r}"] != periodic[f"order_r{r}"]
-        assert jobs[f"order_r{r}"].read_text() == periodic[f"order_r{r}"].read_text()
+        for model in ("cuff_modelA", "cuff_modelB"):
+            assert made[model][f"order_r{r}"] != periodic[f"order_r{r}"]
+            assert made[model][f"order_r{r}"].read_text() == periodic[f"order_r{r}"].read_text()
     assert load_scene(periodic["reference_r2"]).fidelity("point").mesh_size_mm == 8.0
     order = load_scene(jobs["order_r3"])
     assert order.geometry["periodic"] is True and order.fidelity("point").mesh_size_mm == 16.0
