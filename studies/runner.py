@@ -68,8 +68,8 @@ def load_record(scene: Path, out: Path, fidelity: str | None = None) -> dict[str
         data = json.loads(json.dumps(load_scene_data(Path(scene))[0]))
     except (OSError, ValueError, SceneError):
         return None
-    used = (side.get("fidelity") or {}).get("name")
-    if fidelity is not None and used != fidelity:
+    used = (side.get("fidelity") or {}).get("name")  # None: a sidecar from before it was recorded
+    if fidelity is not None and used is not None and used != fidelity:
         return None
     if run_inputs(side.get("scene_data"), used, fidelity) != run_inputs(data, used, fidelity):
         return None
@@ -78,7 +78,8 @@ def load_record(scene: Path, out: Path, fidelity: str | None = None) -> dict[str
 
 def run_inputs(data: Any, used: str | None, requested: str | None) -> Any:
     """A scene's resolved data as far as a run of fidelity ``used`` depends on it: the other
-    presets dropped, and the default's name too when the fidelity was asked for by name."""
+    presets dropped, and the default's name too when the fidelity was asked for by name (all of
+    it when the run's fidelity is not known)."""
     if not isinstance(data, dict) or used is None:
         return data
     data = {**data, "fidelity": {used: (data.get("fidelity") or {}).get(used)}}

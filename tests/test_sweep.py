@@ -281,6 +281,7 @@ def test_a_finished_run_resumes_only_for_the_same_resolved_scene(tmp_path):
     (out / "sidecar.json").write_text(json.dumps(side))
     (out / "history.json").write_text(json.dumps({"steps": []}))
     assert load_record(child, out)["resumed"]
+    assert load_record(child, out, "fast")["resumed"]  # a sidecar without its fidelity: all of the data counts
     child.write_text("# a comment on the child\n" + child.read_text())
     assert load_record(child, out)["resumed"]
     parent.write_text(parent.read_text().replace("outer_radius_mm = 20.0", "outer_radius_mm = 21.0"))

@@ -89,7 +89,7 @@ def test_a_cut_off_study_resumes_from_its_finished_runs(tmp_path, monkeypatch):
         rec = fake_run_many([(scene, out)], fidelity)[0]
         out.mkdir(parents=True, exist_ok=True)
         side = {"scene_toml": Path(scene).read_text(), "scene_data": json.loads(json.dumps(load_scene_data(scene)[0])),
-                "status": "completed", "message": "",
+                "fidelity": {"name": fidelity}, "status": "completed", "message": "",
                 "wall_s": {"total_s": 1.0, "solve_s": 1.0}, "mesh": {"dofs": 1}, "newton_iterations_total": 1,
                 "steps": rec["steps"], "ranks": 1}
         (out / "sidecar.json").write_text(json.dumps(side))
