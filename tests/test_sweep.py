@@ -262,12 +262,10 @@ def test_make_design_pipeline_on_two_designs(tmp_path):
     assert s["answers"]["dragon_skin_10"]["pareto_front"]
 
 
-def test_a_finished_run_resumes_only_for_the_same_resolved_scene(tmp_path):
-    """A run is found again by its scene's resolved data: a comment added to the scene finds it,
-    editing the scene it extends (the text of the child unchanged) must run it again, not hand
-    back the old result."""
+def _finished_run(tmp_path: Path, **sidecar) -> tuple[Path, Path, Path]:
+    """(parent, child, out): a child scene extending a copy of the neo-Hookean tube, and a
+    finished run of it in ``out`` whose sidecar records its resolved data (and ``sidecar``)."""
     from scenes import load_scene_data
-    from studies.runner import load_record
 
     parent = tmp_path / "parent.toml"
     parent.write_text((ROOT / "cases" / "tube_neohooke.toml").read_text())
@@ -277,9 +275,19 @@ def test_a_finished_run_resumes_only_for_the_same_resolved_scene(tmp_path):
     out.mkdir()
     side = {"scene_toml": child.read_text(), "scene_data": json.loads(json.dumps(load_scene_data(child)[0])),
             "status": "completed", "message": "completed", "wall_s": {"total_s": 1.0, "solve_s": 1.0},
-            "mesh": {"dofs": 10}, "newton_iterations_total": 3, "steps": 1, "ranks": 1}
+            "mesh": {"dofs": 10}, "newton_iterations_total": 3, "steps": 1, "ranks": 1, **sidecar}
     (out / "sidecar.json").write_text(json.dumps(side))
     (out / "history.json").write_text(json.dumps({"steps": []}))
+    return parent, child, out
+
+
+def test_a_finished_run_resumes_only_for_the_same_resolved_scene(tmp_path):
+    """A run is found again by its scene's resolved data: a comment added to the scene finds it,
+    editing the scene it extends (the text of the child unchanged) must run it again, not hand
+    back the old result."""
+    from studies.runner import load_record
+
+    parent, child, out = _finished_run(tmp_path)
     assert load_record(child, out)["resumed"]
     assert load_record(child, out, "fast")["resumed"]  # a sidecar without its fidelity: all of the data counts
     child.write_text("# a comment on the child\n" + child.read_text())
@@ -291,21 +299,10 @@ def test_a_finished_run_resumes_only_for_the_same_resolved_scene(tmp_path):
 def test_a_finished_run_resumes_when_another_preset_changes_but_not_its_own(tmp_path):
     """Of the fidelities only the run's own counts: a changed accurate preset (or default) finds
     the fast run again; a changed fast preset, or asking for accurate, runs again."""
-    from scenes import load_scene_data
     from studies.runner import load_record
 
-    parent = tmp_path / "parent.toml"
-    text = (ROOT / "cases" / "tube_neohooke.toml").read_text()
-    parent.write_text(text)
-    child = tmp_path / "child.toml"
-    child.write_text(f'[scene]\nextends = "{parent}"\nname = "child"\n')
-    out = tmp_path / "run"
-    out.mkdir()
-    side = {"scene_data": json.loads(json.dumps(load_scene_data(child)[0])), "fidelity": {"name": "fast"},
-            "status": "completed", "message": "completed", "wall_s": {"total_s": 1.0, "solve_s": 1.0},
-            "mesh": {"dofs": 10}, "newton_iterations_total": 3, "steps": 1, "ranks": 1}
-    (out / "sidecar.json").write_text(json.dumps(side))
-    (out / "history.json").write_text(json.dumps({"steps": []}))
+    parent, child, out = _finished_run(tmp_path, fidelity={"name": "fast"})
+    text = parent.read_text()
     assert load_record(child, out, "fast")["resumed"]
     assert load_record(child, out, "accurate") is None
     parent.write_text(text.replace("mesh_size_mm = 0.8", "mesh_size_mm = 0.7"))  # the accurate preset
