@@ -91,8 +91,8 @@ def _series(history: list[dict[str, Any]], x: str, y: str) -> tuple[np.ndarray, 
 
 def free_qois(history: list[dict[str, Any]]) -> dict[str, float | None]:
     p, a = _series(history, "pressure_kPa", "tip_angle_deg")
-    return {"p180_kPa": crossing(p, a, 180.0), "angle_deg_at_40kPa": _quadratic_at(p, a, 40.0),
-            "angle_deg_at_100kPa": _quadratic_at(p, a, 100.0)}
+    return {"p180_kPa": crossing(p, a, 180.0), "angle_deg_at_20kPa": _quadratic_at(p, a, 20.0),
+            "angle_deg_at_40kPa": _quadratic_at(p, a, 40.0), "angle_deg_at_100kPa": _quadratic_at(p, a, 100.0)}
 
 
 def short_qois(history: list[dict[str, Any]]) -> dict[str, float | None]:
@@ -142,7 +142,8 @@ class OrderStudy:
     key: str
     qois: Callable[[list[dict[str, Any]]], dict[str, float | None]]
     name: str = "order"
-    fidelity: dict[str, Any] = field(default_factory=dict)  # keys its levels add to the family's grid
+    fidelity: dict[str, Any] = field(default_factory=dict)  # keys its levels add to the grid
+    grid: dict[str, Any] | None = None  # its level-1 grid, where it is not the family's
 
 
 @dataclass(frozen=True)
@@ -220,14 +221,32 @@ def _bending_ladder() -> tuple[Point, ...]:
     )
 
 
-BENDING_WHY = ("refine = 3 (316,677 DOFs) costs 87 s and 12.7 GB per MUMPS factorization on 2 ranks (measured, "
-               "fem.linear_probe), about 270 factorizations for the path (refine 2 took 271): some 6.5 h; GAMG "
-               "does not converge on the actuator (results/scaling)")
+# The uniform grid of the first bending references (4 mm across, 8 mm along, no zones), and the
+# graded grid of the references now: 6 mm across, 12 mm along the middle, the first and the last
+# 1 mm of the bending segment (the clamp's and the stiff tip's singular planes) in one element
+# along the axis, so refine = 2, 3 make them 0.5 and 0.33 mm there (10,449 / 74,343 / 240,933 DOFs).
+BENDING_GRID = {"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS}
+GRADED_ZONES = {"root_zone_mm": 1.0, "tip_zone_mm": 1.0, "zone_size_factor": 1.0 / 6.0, "axial_size_factor": 2.0}
+GRADED_GRID = {"mesh_size_mm": 6.0, **P2Q4, **REFERENCE_STEPS, "mesh": GRADED_ZONES}
+BENDING_WHY = ("refine = 3 of the graded grid (240,933 DOFs) costs 45 s and 7.3 GB per MUMPS factorization on 2 "
+               "ranks (measured, fem.linear_probe); the path to 185 deg takes some 270 (the uniform refine = 2 "
+               "took 271), about 3.4 h.  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; "
+               "GAMG does not converge on the actuator (results/scaling)")
+BLOCK_WHY = ("refine = 3 is some 3.5e5 DOFs (refine 2: 107,787); the free family's refine = 3 on the same grid "
+             "(316,677 DOFs) costs 87 s and 12.7 GB per MUMPS factorization on 2 ranks (measured, fem.linear_probe); "
+             "GAMG does not converge on the actuator (results/scaling)")
+STOP_40KPA = '[[stop]]\nqoi = "pressure_kPa"\nabove = 39.999\n'
+# The first order study: a 10 mm segment with the same section, on the uniform grid
 SHORT = OrderStudy(
     case="cases/bending/8-10-16_dragon_skin_10_free.toml", name="bending_short_segment",
-    overlay='[geometry]\nlength_mm = 10.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 39.999\n',
-    key="angle_deg_at_40kPa", qois=short_qois)
+    overlay=f'[geometry]\nlength_mm = 10.0\n\n{STOP_40KPA}', key="angle_deg_at_40kPa", qois=short_qois,
+    grid=BENDING_GRID)
 SHORT_HEX = dataclasses.replace(SHORT, name="bending_short_segment_hex", fidelity=HEX)
+# The order study of the bending references now: the same segment on the graded grid (its 1 mm
+# zones at the clamp and at the tip junction, one element along the axis at refine 1).  The whole
+# actuator on that grid at refine 3 is 240,933 DOFs at 45 s per factorization, and its path to
+# 20 kPa took 119 Newton iterations at refine 2: some 1.6 h.
+SHORT_GRADED = dataclasses.replace(SHORT, name="bending_short_segment_graded", grid=GRADED_GRID)
 
 # The cuff families stop at 120 mmHg (the hold and the release retrace the rise).  The cycle's
 # 44 equal steps are the cuff scenes' presets' (the cycle plots); the big steps the ladder's.
@@ -257,18 +276,22 @@ def _cuff_ladder(baseline_mm: float, big_mm: tuple[int, ...], presets: tuple[str
               for h in big_mm))
 
 FAMILIES: dict[str, Family] = {
+    # The references on the graded grid, at the order observed on it (the whole actuator to
+    # 40 kPa); the first order study (the short segment, uniform grid) and its hexahedral twin
+    # stay as cross-checks
     "bending_free": Family(
         case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
-        grid={"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS}, overlay="", ladder=_bending_ladder(),
-        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BENDING_WHY,
-        cross_checks=(SHORT_HEX,)),
+        grid=GRADED_GRID, overlay="", ladder=_bending_ladder(),
+        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BENDING_WHY,
+        cross_checks=(SHORT, SHORT_HEX)),
+    # (still the first, uniform grid and the first order study: a graded block reference is open)
     "bending_block": Family(
         case="cases/bending/8-10-16_dragon_skin_10_block.toml", key="block_force_N_at_75kPa", qois=block_qois,
-        grid={"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS},
+        grid=BENDING_GRID,
         overlay='[[stop]]\nqoi = "block_force_N"\nbelow = 0.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 99.999\n',
         ladder=tuple(p for p in _bending_ladder() if p.label in ("baseline", "accurate_before", "fast", "accurate",
                                                                  "h4_q2", "h2_q2", "h4r2_axial8_q2")),
-        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BENDING_WHY),
+        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BLOCK_WHY),
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
@@ -401,7 +424,8 @@ def jobs(family: str, fam: Family, out: Path) -> list[tuple[str, Path, Path, str
     for prefix, st in studies:
         for r in LEVELS:
             add(st.name, f"{prefix}_r{r}", overlay(st.case, st.overlay, f"{st.name}_r{r}",
-                                                   {**fam.grid, **st.fidelity, "refine": r}, fam.reference_solver),
+                                                   {**(st.grid or fam.grid), **st.fidelity, "refine": r},
+                                                   fam.reference_solver),
                 "point")
     for pt in fam.ladder:
         add(family, pt.label, overlay(fam.case, fam.overlay, f"{family}_{pt.label}",

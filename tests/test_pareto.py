@@ -3,6 +3,7 @@
 interpolants against polynomials, the refined grid against hand counts, and the study's
 pipeline on a small scene."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -154,8 +155,9 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
 def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
     """docs/fidelity.md and the scene file state the errors of h4_q2 and graded_h4_q2 as the
     errors of the DS10 8-10-16 fast and accurate presets: they must mesh the same dimensions
-    with the same fidelity and solver.  The reference levels and the order study keep the
-    ungraded grid they were measured on."""
+    with the same fidelity and solver.  The reference levels and the order study mesh the graded
+    grid (1 mm zones in one element along the axis at refine 1); the first order study, now a
+    cross-check, keeps the ungraded grid it was measured on."""
     from fem.scene import load_scene
 
     fam = pareto.FAMILIES["bending_free"]
@@ -167,9 +169,16 @@ def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
         assert case.solver == scenes[point].solver, preset
     graded = case.mesh_geometry(case.fidelity("accurate"))
     assert graded["root_zone_mm"] == graded["tip_zone_mm"] == 1.0 and graded["zone_size_factor"] == 0.25
-    for label in ("baseline", "h4_q2", "reference_r1", "reference_r2", "order_r1"):
+    for label in ("baseline", "h4_q2", "cross_bending_short_segment_r1", "cross_bending_short_segment_hex_r3"):
         dims = scenes[label].mesh_geometry(scenes[label].fidelity("point"))
         assert dims.get("root_zone_mm", 0.0) == 0.0 == dims.get("tip_zone_mm", 0.0), label
+    for label in ("reference_r1", "reference_r2", "order_r1", "order_r2", "order_r3"):
+        fid = scenes[label].fidelity("point")
+        dims = scenes[label].mesh_geometry(fid)
+        assert dims["root_zone_mm"] == dims["tip_zone_mm"] == 1.0, label
+        assert dims["zone_size_factor"] * fid.mesh_size_mm == pytest.approx(1.0, rel=1e-12), label
+        assert (fid.mesh_size_mm, dims["axial_size_factor"]) == (6.0, 2.0), label
+        assert (fid.refine, dims["length_mm"]) == ((int(label[-1]), 60.0 if label.startswith("ref") else 10.0)), label
     fast12 = scenes["graded_h4_q2_axial12"]
     assert fast12.mesh_geometry(fast12.fidelity("point"))["axial_size_factor"] == 3.0
     before = scenes["baseline"]
@@ -215,16 +224,40 @@ def test_a_cross_check_reports_its_own_order_and_limit():
     are not ladder points, and their Richardson order and limit come back exactly on an exact
     expansion."""
     fam = pareto.FAMILIES["bending_free"]
-    (st,) = fam.cross_checks
-    assert st.fidelity == {"cell": "hexahedron"} and st.overlay == fam.order_study.overlay
+    short, st = fam.cross_checks
+    assert st.fidelity == {"cell": "hexahedron"} and st.overlay == short.overlay
+    assert st.grid == short.grid == pareto.BENDING_GRID != fam.grid
     rows = [{"label": f"cross_{st.name}_r{r}", st.key: 9.0 - 2.0 / r ** 2, "dofs": r, "wall_s": 1.0,
              "newton_iterations": 1} for r in pareto.LEVELS]
     rows.append({"label": "baseline", "p180_kPa": 120.0, "wall_s": 1.0})
     res = pareto.analyse("bending_free", fam, rows)
-    (cc,) = res["cross_checks"]
+    first, cc = res["cross_checks"]
+    assert first["name"] == short.name and "observed_order" not in first  # no rows of its own: no order
     assert cc["observed_order"] == pytest.approx(2.0, rel=1e-8)
     assert cc["extrapolated"] == pytest.approx(9.0, rel=1e-10)
     assert [p["label"] for p in res["points"]] == ["baseline"]
+
+
+def test_the_free_references_take_their_order_from_the_graded_segment(tmp_path):
+    """The order of the free-bending reference comes from the 10 mm segment on the reference's
+    own graded grid: the first study's segment, overlay and steps, only the grid differs, so its
+    levels are nested refinements of that grid.  The block family keeps the first, uniform grid
+    and the first order study."""
+    free, block = pareto.FAMILIES["bending_free"], pareto.FAMILIES["bending_block"]
+    st = free.order_study
+    assert st is pareto.SHORT_GRADED and free.grid == st.grid == pareto.GRADED_GRID
+    assert dataclasses.replace(st, name=pareto.SHORT.name, grid=pareto.SHORT.grid) == pareto.SHORT
+    assert block.order_study is pareto.SHORT and block.grid == pareto.SHORT.grid == pareto.BENDING_GRID
+    from fem.scene import load_scene
+
+    levels = {lab: load_scene(path) for lab, path, folder, _ in pareto.jobs("bending_free", free, tmp_path)
+              if lab.startswith("order_") and folder.parent.name == st.name}
+    assert sorted(levels) == ["order_r1", "order_r2", "order_r3"]
+    for lab, sc in levels.items():
+        fid = sc.fidelity("point")
+        dims = sc.mesh_geometry(fid)
+        got = (fid.refine, dims["length_mm"], dims["root_zone_mm"], dims["tip_zone_mm"])
+        assert got == (int(lab[-1]), 10.0, 1.0, 1.0), lab
 
 
 def test_an_order_study_row_of_the_block_family_reads_the_study_quantities():
