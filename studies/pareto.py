@@ -276,9 +276,9 @@ def _cuff_ladder(baseline_mm: float, big_mm: tuple[int, ...], presets: tuple[str
               for h in big_mm))
 
 FAMILIES: dict[str, Family] = {
-    # The references on the graded grid, at the order observed on it (the whole actuator to
-    # 40 kPa); the first order study (the short segment, uniform grid) and its hexahedral twin
-    # stay as cross-checks
+    # The references on the graded grid, at the order observed on it (the 10 mm segment at
+    # refine 1, 2, 3); the first order study (the same segment, uniform grid) and its hexahedral
+    # twin stay as cross-checks
     "bending_free": Family(
         case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
         grid=GRADED_GRID, overlay="", ladder=_bending_ladder(),
