@@ -1,10 +1,12 @@
 """One tangent solve of a scene at a given mesh size, as a run would make it: the scaling probe.
 
-``python -m fem.linear_probe SCENE --mesh-size-mm H --solver mumps|gamg [--load T] --json OUT``
+``python -m fem.linear_probe SCENE --mesh-size-mm H --solver mumps|gamg|bddc [--load T] --json OUT``
 meshes the scene at H, assembles its tangent K and residual R at u = 0 with the load at T (the
 small-strain tangent plus the follower pressure's load stiffness: the conditioning a run's first
 Newton iteration meets), and solves K du = -R with the options a run of ``[solver] linear =
-SOLVER`` uses (``fem.petsc_options``; ``--petsc`` adds or overrides).  It writes one JSON record:
+SOLVER`` uses (``fem.petsc_options``; ``--petsc`` adds or overrides).  ``bddc`` (probe only, not a
+``[solver] linear`` choice) assembles the tangent as subdomain matrices (``fem.matis``) and solves it
+by FGMRES on BDDC, one subdomain per rank (``fem.matis.bddc_options``).  It writes one JSON record:
 DOFs, ranks, the assembly, set-up (factorization / multigrid hierarchy) and solve times, the
 Krylov iterations and reason, the true relative residual, the resident memory before the solver
 and at its peak (per rank and summed), and the energy du . R and ||du||, by which the solvers'
@@ -55,13 +57,14 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     from .problem import build_mechanics
     from .scene import load_scene
 
-    if solver not in ("mumps", "gamg"):
-        raise SceneError(f"--solver {solver!r}: must be mumps or gamg")
+    if solver not in ("mumps", "gamg", "bddc"):
+        raise SceneError(f"--solver {solver!r}: must be mumps, gamg or bddc")
     if not mesh_size_mm > 0:
         raise SceneError(f"--mesh-size-mm {mesh_size_mm}: must be > 0")
     scene = load_scene(scene_path)
     fid = dataclasses.replace(scene.fidelity(None), mesh_size_mm=mesh_size_mm)
-    spec = dataclasses.replace(scene.solver, linear=solver, petsc={**scene.solver.petsc, **(petsc or {})})
+    spec = dataclasses.replace(scene.solver, linear="gamg" if solver == "bddc" else solver,
+                               petsc={**scene.solver.petsc, **(petsc or {})})
     materials = {name: resolve_material(name, m) for name, m in scene.materials.items()}
     t0 = time.perf_counter()
     mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
@@ -73,10 +76,25 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     if mesh_only:
         return {"scene": scene.name, "scene_file": str(scene_path), "mesh_size_mm": mesh_size_mm, "cells": ncells,
                 "dofs": mech.dofs, "element": mech.element, "mesh_and_forms_s": round(t_mesh - t0, 3)}
+    if solver == "bddc" and mech.mixed:
+        raise SceneError("--solver bddc: the displacement formulation only (the scene is mixed)")
     R, dR = fem.form(mech.R), fem.form(mech.dR)
     A = fpetsc.create_matrix(dR)
     fpetsc.assemble_matrix(A, dR, mech.bcs)
     A.assemble()
+    matis_vs_aij = None
+    if solver == "bddc":
+        from .matis import assemble_matis
+
+        A_aij, A = A, assemble_matis(dR, mech.u.function_space, mech.bcs)
+        # The subdomain matrices must sum to the assembled tangent: K x, both ways, on a random x.
+        xr, y1, y2 = A_aij.createVecRight(), A_aij.createVecLeft(), A_aij.createVecLeft()
+        xr.setRandom()
+        A_aij.mult(xr, y1)
+        A.mult(xr, y2)
+        y2.axpy(-1.0, y1)
+        matis_vs_aij = y2.norm() / y1.norm()
+        A_aij.destroy()
     b = fpetsc.create_vector(R)
     fpetsc.assemble_vector(b, R)
     fpetsc.apply_lifting(b, [dR], bcs=[mech.bcs])
@@ -84,18 +102,28 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     fpetsc.set_bc(b, mech.bcs)
     b.scale(-1.0)
     t_asm = time.perf_counter()
-    if solver == "gamg" and not mech.mixed:
+    if solver in ("gamg", "bddc") and not mech.mixed:
+        # GAMG coarsens with them; BDDC makes its face constraints from them.
         A.setNearNullSpace(rigid_body_modes(mech.u.function_space))
     rss_before = comm.allreduce(_rss_MiB()[0], op=MPI.SUM)
     prefix = "probe_"
     opts = PETSc.Options()
     options = {k: v for k, v in base_petsc_options(spec, mixed=mech.mixed).items() if not k.startswith("snes_")}
+    if solver == "bddc":
+        from .matis import bddc_options
+
+        options = {k: v for k, v in {**bddc_options(), **scene.solver.petsc, **(petsc or {})}.items()
+                   if not k.startswith("snes_")}
     for k, v in options.items():
         opts[prefix + k] = v
     ksp = PETSc.KSP().create(comm)
     ksp.setOptionsPrefix(prefix)
     ksp.setOperators(A)
     ksp.setFromOptions()
+    if solver == "bddc":
+        from .matis import dof_coordinates
+
+        ksp.getPC().setCoordinates(dof_coordinates(mech.u.function_space))
     if ksp.getPC().getType() == "fieldsplit":
         ksp.getPC().setFieldSplitIS(*field_split(mech.field_dofs(), mech.state.function_space))
     x = A.createVecRight()
@@ -123,6 +151,8 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
         "rss_peak_MiB_max_rank": round(comm.allreduce(peak, op=MPI.MAX), 1),
         "petsc_options": {k: str(v) for k, v in options.items()}, "versions": versions(),
     }
+    if matis_vs_aij is not None:
+        rec["matis_vs_aij_rel"] = matis_vs_aij
     rec["solver_MiB_sum"] = round(rec["rss_peak_MiB_sum"] - rss_before, 1)
     rec["solver_KiB_per_dof"] = round(1024.0 * rec["solver_MiB_sum"] / mech.dofs, 3)
     rec["rss_peak_KiB_per_dof"] = round(1024.0 * rec["rss_peak_MiB_sum"] / mech.dofs, 3)

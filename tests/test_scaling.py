@@ -36,7 +36,28 @@ def test_gamg_and_mumps_solve_the_same_tangent(tmp_path):
     assert recs["gamg"]["residual_rel"] <= 1e-8
     assert recs["mumps"]["solver_MiB_sum"] > 0
     proc = run_fem("cases/tube_neohooke.toml", "--mesh-size-mm", "1.6", "--solver", "ilu", module="fem.linear_probe")
-    assert proc.returncode == 2 and proc.stderr.strip().splitlines() == ["error: --solver 'ilu': must be mumps or gamg"]
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["error: --solver 'ilu': must be mumps, gamg or bddc"]
+
+
+@pytest.mark.mpi
+def test_bddc_subdomain_matrices_sum_to_the_tangent_and_solve_it(tmp_path):
+    """The bending actuator's tangent (13,593 DOFs) as two subdomain matrices (fem.matis): K x
+    equals the assembled matrix's to rounding, so the ghost-cell restriction and the split
+    Dirichlet diagonal lose nothing; BDDC then converges (GAMG does not, on this tangent) to
+    MUMPS's energy du . R within 1e-5."""
+    case = "cases/bending/8-10-16_dragon_skin_10_free.toml"
+    recs = {}
+    for solver in ("mumps", "bddc"):
+        path = tmp_path / f"{solver}.json"
+        proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), ranks=2,
+                       module="fem.linear_probe")
+        assert proc.returncode == 0, proc.stderr
+        recs[solver] = json.loads(path.read_text())
+    b = recs["bddc"]
+    assert b["matis_vs_aij_rel"] < 1e-13
+    assert b["converged"] and b["krylov_iterations"] < 150 and b["residual_rel"] < 1e-6
+    assert b["energy_Nmm"] == pytest.approx(recs["mumps"]["energy_Nmm"], rel=1e-5)
 
 
 @pytest.mark.mpi
@@ -129,3 +150,19 @@ def test_quick_gamg_diagnosis_writes_its_record(tmp_path):
     assert benign["energy_diff_vs_mumps_rel"] < 1e-6
     assert rows["as shipped"]["kappa_over_mu"] == [100.0, 100.0]
     assert "| bending | no fibers, kappa/mu 3 | 3 | 13,593 |" in (out / "gamg_diagnosis.md").read_text()
+
+
+@pytest.mark.mpi
+def test_quick_bddc_study_writes_its_record(tmp_path):
+    import subprocess
+    import sys
+
+    from fem.launch import ROOT, fem_env
+
+    out = tmp_path / "scaling"
+    done = subprocess.run([sys.executable, "-m", "studies.bddc_study", "--quick", "--out", str(out)], cwd=ROOT,
+                          env=fem_env(), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    (rec,) = json.loads((out / "bddc.json").read_text())
+    assert rec["dofs"] == 5772 and rec["converged"] and rec["energy_diff_vs_mumps_rel"] < 1e-6
+    assert "| tube | 1.6 | 5,772 | 2 | 1 |" in (out / "bddc.md").read_text()

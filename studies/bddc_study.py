@@ -1,0 +1,108 @@
+"""``make scaling``'s BDDC rows: a domain-decomposition preconditioner on the tangents GAMG does
+not converge on, against subdomain count and mesh size, measured.
+
+GAMG stalls on the bending actuator and the cuff chamber (``studies/gamg_diagnosis.py``): the
+near-incompressibility and the fiber families make low-energy modes that locally rigid
+aggregates do not represent.  BDDC builds its coarse space from the subdomains instead (each
+rank's Neumann matrix, ``fem.matis``; primal corners, edges and faces with the rigid-body modes,
+``fem.matis.bddc_options``).  Each row is one tangent solve (``fem.linear_probe --solver bddc``,
+u = 0, t = 0.05), one subdomain per rank, FGMRES to 1e-8 of the true residual, limit 300;
+ranks above the 2 cores are oversubscribed (counts, not times, are the point there).  The
+actuator at 4 mm is repeated: the mesh partition, and with it the subdomains, differs between
+runs.  Every converged row's energy du . R is compared with MUMPS's on the same tangent.
+Files: ``results/scaling/bddc.json`` and ``bddc.md``.  ``--quick``: the tube at 1.6 mm on 2
+ranks (the pipeline's test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from studies.scaling import probe
+
+# (family, scene, mesh size mm, ranks, repeats)
+ROWS: list[tuple[str, str, float, int, int]] = [
+    ("tube", "cases/tube_neohooke.toml", 1.6, 2, 1),
+    ("tube", "cases/tube_neohooke.toml", 1.6, 4, 1),
+    ("tube", "cases/tube_neohooke.toml", 1.6, 8, 1),
+    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 4.0, 2, 3),
+    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 4.0, 4, 3),
+    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 4.0, 8, 2),
+    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 2.0, 2, 1),
+    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 2.0, 4, 1),
+    ("cuff_chamber", "cases/cuff/base_cycle.toml", 8.0, 2, 1),
+    ("cuff_chamber", "cases/cuff/base_cycle.toml", 8.0, 4, 1),
+    ("cuff_chamber", "cases/cuff/base_cycle.toml", 8.0, 8, 1),
+    ("cuff_chamber", "cases/cuff/base_cycle.toml", 4.0, 2, 1),
+    ("cuff_chamber", "cases/cuff/base_cycle.toml", 4.0, 4, 1),
+]
+QUICK = [("tube", "cases/tube_neohooke.toml", 1.6, 2, 1)]
+KEYS = ("dofs", "ranks", "krylov_iterations", "converged", "residual_rel", "energy_Nmm", "setup_s", "solve_s",
+        "linear_s", "solver_KiB_per_dof", "matis_vs_aij_rel")
+
+
+def run(rows: list[tuple[str, str, float, int, int]], out: Path) -> list[dict]:
+    mumps: dict[tuple[str, float], dict] = {}
+    recs = []
+    for family, scene, h, ranks, repeats in rows:
+        if (scene, h) not in mumps:
+            mumps[(scene, h)] = probe(scene, h, "mumps", 2, out)
+        m = mumps[(scene, h)]
+        for rep in range(repeats):
+            b = probe(scene, h, "bddc", ranks, out, tag=f"r{rep + 1}")
+            rec = {"family": family, "scene_file": scene, "mesh_size_mm": h, "ranks": ranks, "repeat": rep + 1}
+            if "error" in b:
+                rec["error"] = b["error"]
+            else:
+                rec.update({k: b.get(k) for k in KEYS})
+                rec["mumps_linear_s_np2"] = m.get("linear_s")
+                rec["mumps_KiB_per_dof_np2"] = m.get("solver_KiB_per_dof")
+                if b["converged"] and "energy_Nmm" in m:
+                    rec["energy_diff_vs_mumps_rel"] = abs(b["energy_Nmm"] / m["energy_Nmm"] - 1.0)
+            print(json.dumps({k: rec.get(k) for k in ("family", "mesh_size_mm", "ranks", "dofs", "krylov_iterations",
+                                                      "residual_rel", "error")}), flush=True)
+            recs.append(rec)
+    return recs
+
+
+def table(recs: list[dict]) -> str:
+    lines = ["# BDDC on the thin-layer tangents (results/scaling)", "",
+             "One tangent solve per row (u = 0, t = 0.05), one subdomain per rank, FGMRES to 1e-8 of the true "
+             "residual, limit 300.  Ranks above 2 share the 2 cores: their times are not speeds.  MUMPS: the same "
+             "tangent on 2 ranks.", "",
+             "| family | h mm | DOFs | ranks | run | BDDC its | residual | energy vs MUMPS | BDDC s "
+             "| MUMPS s (2 ranks) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in recs:
+        if "error" in r:
+            lines.append(f"| {r['family']} | {r['mesh_size_mm']:g} | | {r['ranks']} | {r['repeat']} | "
+                         f"failed: {r['error']} | | | | |")
+            continue
+        its = f"{r['krylov_iterations']}" + ("" if r["converged"] else ", not converged")
+        e = r.get("energy_diff_vs_mumps_rel")
+        lines.append(f"| {r['family']} | {r['mesh_size_mm']:g} | {r['dofs']:,} | {r['ranks']} | {r['repeat']} "
+                     f"| {its} | {r['residual_rel']:.1e} | " + (f"{e:.1e}" if e is not None else "-")
+                     + f" | {r['linear_s']:.2f} | {r['mumps_linear_s_np2']} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m studies.bddc_study", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("results/scaling"))
+    ap.add_argument("--quick", action="store_true", help="the tube at 1.6 mm on 2 ranks (the test)")
+    args = ap.parse_args(argv)
+    recs = run(QUICK if args.quick else ROWS, args.out)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name, text in (("bddc.json", json.dumps(recs, indent=1)), ("bddc.md", table(recs))):
+        tmp = args.out / (name + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(args.out / name)
+    print(table(recs))
+    return 0 if all("error" not in r for r in recs) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
