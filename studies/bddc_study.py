@@ -23,23 +23,15 @@ from pathlib import Path
 
 from studies.scaling import probe
 
-# (family, scene, mesh size mm, ranks, repeats)
-ROWS: list[tuple[str, str, float, int, int]] = [
-    ("tube", "cases/tube_neohooke.toml", 1.6, 2, 1),
-    ("tube", "cases/tube_neohooke.toml", 1.6, 4, 1),
-    ("tube", "cases/tube_neohooke.toml", 1.6, 8, 1),
-    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 4.0, 2, 3),
-    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 4.0, 4, 3),
-    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 4.0, 8, 2),
-    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 2.0, 2, 1),
-    ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml", 2.0, 4, 1),
-    ("cuff_chamber", "cases/cuff/base_cycle.toml", 8.0, 2, 1),
-    ("cuff_chamber", "cases/cuff/base_cycle.toml", 8.0, 4, 1),
-    ("cuff_chamber", "cases/cuff/base_cycle.toml", 8.0, 8, 1),
-    ("cuff_chamber", "cases/cuff/base_cycle.toml", 4.0, 2, 1),
-    ("cuff_chamber", "cases/cuff/base_cycle.toml", 4.0, 4, 1),
-]
-QUICK = [("tube", "cases/tube_neohooke.toml", 1.6, 2, 1)]
+TUBE = ("tube", "cases/tube_neohooke.toml")
+ACTUATOR = ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml")
+CUFF = ("cuff_chamber", "cases/cuff/base_cycle.toml")
+# (family, scene, mesh size mm, ranks, repeats): 2 / 4 / 8 subdomains, and a finer mesh on 2 / 4.
+ROWS: list[tuple[str, str, float, int, int]] = (
+    [(*TUBE, 1.6, n, 1) for n in (2, 4, 8)]
+    + [(*ACTUATOR, 4.0, n, r) for n, r in ((2, 3), (4, 3), (8, 2))] + [(*ACTUATOR, 2.0, n, 1) for n in (2, 4)]
+    + [(*CUFF, 8.0, n, 1) for n in (2, 4, 8)] + [(*CUFF, 4.0, n, 1) for n in (2, 4)])
+QUICK = [(*TUBE, 1.6, 2, 1)]
 KEYS = ("dofs", "ranks", "krylov_iterations", "converged", "residual_rel", "energy_Nmm", "setup_s", "solve_s",
         "linear_s", "solver_KiB_per_dof", "matis_vs_aij_rel")
 

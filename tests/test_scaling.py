@@ -8,6 +8,20 @@ from fem.launch import run_fem
 from studies.scaling import crossover, fit_power
 
 
+def _quick_study(module: str, tmp_path):
+    """``python -m studies.MODULE --quick`` into tmp_path/scaling; that folder, once it succeeded."""
+    import subprocess
+    import sys
+
+    from fem.launch import ROOT, fem_env
+
+    out = tmp_path / "scaling"
+    done = subprocess.run([sys.executable, "-m", f"studies.{module}", "--quick", "--out", str(out)], cwd=ROOT,
+                          env=fem_env(), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
 def test_power_fit_and_crossover_recover_made_up_laws():
     n = [1e4, 3e4, 1e5]
     mumps = fit_power(n, [2e-8 * x**1.6 for x in n])
@@ -62,15 +76,7 @@ def test_bddc_subdomain_matrices_sum_to_the_tangent_and_solve_it(tmp_path):
 
 @pytest.mark.mpi
 def test_quick_scaling_writes_its_record(tmp_path):
-    import subprocess
-    import sys
-
-    from fem.launch import ROOT, fem_env
-
-    out = tmp_path / "scaling"
-    done = subprocess.run([sys.executable, "-m", "studies.scaling", "--quick", "--out", str(out)], cwd=ROOT,
-                          env=fem_env(), capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
+    out = _quick_study("scaling", tmp_path)
     rows = json.loads((out / "linear_series.json").read_text())
     assert [(r["solver"], r["dofs"]) for r in rows] == [("mumps", 5772), ("gamg", 5772), ("mumps", 11040),
                                                          ("gamg", 11040)]
@@ -133,15 +139,7 @@ def test_quick_gamg_diagnosis_writes_its_record(tmp_path):
     """``studies.gamg_diagnosis --quick``: the actuator at 4 mm (13,593 DOFs) as shipped and in
     its benign variant (no fibers, kappa/mu = 3).  The benign one converges, in fewer than 150
     GMRES iterations, to MUMPS's energy du . R to 1e-6; both rows are in the table."""
-    import subprocess
-    import sys
-
-    from fem.launch import ROOT, fem_env
-
-    out = tmp_path / "scaling"
-    done = subprocess.run([sys.executable, "-m", "studies.gamg_diagnosis", "--quick", "--out", str(out)], cwd=ROOT,
-                          env=fem_env(), capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
+    out = _quick_study("gamg_diagnosis", tmp_path)
     rows = {r["variant"]: r for r in json.loads((out / "gamg_diagnosis.json").read_text())}
     assert set(rows) == {"as shipped", "no fibers, kappa/mu 3"}
     assert all(r["dofs"] == 13593 for r in rows.values())
@@ -154,15 +152,7 @@ def test_quick_gamg_diagnosis_writes_its_record(tmp_path):
 
 @pytest.mark.mpi
 def test_quick_bddc_study_writes_its_record(tmp_path):
-    import subprocess
-    import sys
-
-    from fem.launch import ROOT, fem_env
-
-    out = tmp_path / "scaling"
-    done = subprocess.run([sys.executable, "-m", "studies.bddc_study", "--quick", "--out", str(out)], cwd=ROOT,
-                          env=fem_env(), capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
+    out = _quick_study("bddc_study", tmp_path)
     (rec,) = json.loads((out / "bddc.json").read_text())
     assert rec["dofs"] == 5772 and rec["converged"] and rec["energy_diff_vs_mumps_rel"] < 1e-6
     assert "| tube | 1.6 | 5,772 | 2 | 1 |" in (out / "bddc.md").read_text()
