@@ -51,6 +51,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     from materials.resolve import resolve_material
 
     from .errors import SceneError
+    from .matis import assemble_matis, bddc_options, dof_coordinates
     from .newton import field_split, rigid_body_modes
     from .output import versions
     from .petsc_options import base_petsc_options
@@ -63,8 +64,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
         raise SceneError(f"--mesh-size-mm {mesh_size_mm}: must be > 0")
     scene = load_scene(scene_path)
     fid = dataclasses.replace(scene.fidelity(None), mesh_size_mm=mesh_size_mm)
-    spec = dataclasses.replace(scene.solver, linear="gamg" if solver == "bddc" else solver,
-                               petsc={**scene.solver.petsc, **(petsc or {})})
+    spec = dataclasses.replace(scene.solver, linear=solver, petsc={**scene.solver.petsc, **(petsc or {})})
     materials = {name: resolve_material(name, m) for name, m in scene.materials.items()}
     t0 = time.perf_counter()
     mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
@@ -84,8 +84,6 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     A.assemble()
     matis_vs_aij = None
     if solver == "bddc":
-        from .matis import assemble_matis
-
         A_aij, A = A, assemble_matis(dR, mech.u.function_space, mech.bcs)
         # The subdomain matrices must sum to the assembled tangent: K x, both ways, on a random x.
         xr, y1, y2 = A_aij.createVecRight(), A_aij.createVecLeft(), A_aij.createVecLeft()
@@ -108,12 +106,9 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     rss_before = comm.allreduce(_rss_MiB()[0], op=MPI.SUM)
     prefix = "probe_"
     opts = PETSc.Options()
-    options = {k: v for k, v in base_petsc_options(spec, mixed=mech.mixed).items() if not k.startswith("snes_")}
-    if solver == "bddc":
-        from .matis import bddc_options
-
-        options = {k: v for k, v in {**bddc_options(), **scene.solver.petsc, **(petsc or {})}.items()
-                   if not k.startswith("snes_")}
+    # BDDC is the probe's own path (fem.matis), not a [solver] linear choice of base_petsc_options.
+    options = {**bddc_options(), **spec.petsc} if solver == "bddc" else base_petsc_options(spec, mixed=mech.mixed)
+    options = {k: v for k, v in options.items() if not k.startswith("snes_")}
     for k, v in options.items():
         opts[prefix + k] = v
     ksp = PETSc.KSP().create(comm)
@@ -121,8 +116,6 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     ksp.setOperators(A)
     ksp.setFromOptions()
     if solver == "bddc":
-        from .matis import dof_coordinates
-
         ksp.getPC().setCoordinates(dof_coordinates(mech.u.function_space))
     if ksp.getPC().getType() == "fieldsplit":
         ksp.getPC().setFieldSplitIS(*field_split(mech.field_dofs(), mech.state.function_space))

@@ -27,24 +27,16 @@ from dolfinx.fem import petsc as fpetsc
 from petsc4py import PETSc
 
 
-def _touched(V: fem.FunctionSpace) -> np.ndarray:
-    """Local (owned + ghost) block dofs that a cell this rank owns touches."""
-    im = V.dofmap.index_map
+def _owned_cell_dofs(V: fem.FunctionSpace) -> np.ndarray:
+    """The local (owned + ghost numbering) block dofs of each cell this rank owns, one row per cell."""
     ncells = V.mesh.topology.index_map(V.mesh.topology.dim).size_local
-    cell_dofs = V.dofmap.list.array.reshape(-1, V.dofmap.dof_layout.num_dofs)[:ncells]
-    mask = np.zeros(im.size_local + im.num_ghosts, dtype=bool)
-    mask[cell_dofs.ravel()] = True
-    return mask
+    return V.dofmap.list.array.reshape(-1, V.dofmap.dof_layout.num_dofs)[:ncells].astype(np.int64)
 
 
-def _local_pattern(V: fem.FunctionSpace) -> tuple[np.ndarray, np.ndarray]:
-    """The block CSR pattern (indptr, indices) of the owned cells' matrices in local numbering."""
-    im = V.dofmap.index_map
-    nl = im.size_local + im.num_ghosts
-    ncells = V.mesh.topology.index_map(V.mesh.topology.dim).size_local
-    cd = V.dofmap.list.array.reshape(-1, V.dofmap.dof_layout.num_dofs)[:ncells].astype(np.int64)
-    k = cd.shape[1]
-    key = np.unique(np.repeat(cd, k, axis=1).ravel() * nl + np.tile(cd, (1, k)).ravel())
+def _local_pattern(cell_dofs: np.ndarray, nl: int) -> tuple[np.ndarray, np.ndarray]:
+    """The block CSR pattern (indptr, indices) of the owned cells' matrices on nl local block dofs."""
+    k = cell_dofs.shape[1]
+    key = np.unique(np.repeat(cell_dofs, k, axis=1).ravel() * nl + np.tile(cell_dofs, (1, k)).ravel())
     rows, cols = key // nl, key % nl
     indptr = np.zeros(nl + 1, dtype=PETSc.IntType)
     np.add.at(indptr, rows + 1, 1)
@@ -62,14 +54,16 @@ def assemble_matis(a: fem.FormMetaClass, V: fem.FunctionSpace, bcs: list) -> PET
     # 1. Assemble in dolfinx's local numbering.
     lg_all = PETSc.LGMap().create(gidx, bsize=bs, comm=comm)
     A_all = PETSc.Mat().createIS([(n, N), (n, N)], lgmapr=lg_all, lgmapc=lg_all, comm=comm)
-    indptr, indices = _local_pattern(V)
+    cell_dofs = _owned_cell_dofs(V)
+    indptr, indices = _local_pattern(cell_dofs, nl)
     loc = PETSc.Mat().createBAIJ(size=(nl * bs, nl * bs), bsize=bs, csr=(indptr, indices), comm=PETSc.COMM_SELF)
     loc.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
     A_all.setISLocalMat(loc)
     fpetsc.assemble_matrix(A_all, a, bcs)
     A_all.assemble()
     # 2. Restrict each subdomain to the dofs its owned cells touch.
-    touched = _touched(V)
+    touched = np.zeros(nl, dtype=bool)  # the local block dofs an owned cell touches
+    touched[cell_dofs.ravel()] = True
     count = la.vector(im, 1)
     count.array[:] = touched
     count.scatter_reverse(la.ScatterMode.add)
