@@ -109,11 +109,16 @@ def bddc_options() -> dict[str, Any]:
     - corner selection from the dof coordinates, and face constraints: without them the floating
       subdomains' Neumann problems were singular (no primal vertex was found on 4 ranks);
     - MUMPS for the subdomain solves (PETSc's own LU broke down in MatMatSolve), not symmetric
-      (the follower pressure's load stiffness).
-    Deluxe scaling, the basis of the adaptive coarse space, failed in PETSc 3.18 here (a
-    Cholesky zero pivot of a subdomain Schur complement, MPI_ERR_TRUNCATE with -pc_bddc_monolithic)."""
+      (the follower pressure's load stiffness);
+    - deluxe scaling, the interface averaged by the neighbours' Schur complements instead of by
+      the multiplicity: the actuator at 4 mm took 22 / 36 / 54 iterations on 2 / 4 / 8
+      subdomains against 41 / 60 / 162 or none.  PETSc factors those Schur complements as
+      symmetric positive definite unless told otherwise (``sub_schurs_*``): on this tangent that
+      Cholesky hit a zero pivot, so they are factored by LU."""
     return {"ksp_type": "fgmres", "ksp_gmres_restart": 300, "ksp_pc_side": "right",
             "ksp_norm_type": "unpreconditioned", "ksp_rtol": 1e-8, "ksp_max_it": 300, "pc_type": "bddc",
             "pc_bddc_symmetric": 0, "pc_bddc_corner_selection": 1, "pc_bddc_use_faces": 1,
             "pc_bddc_dirichlet_pc_factor_mat_solver_type": "mumps",
-            "pc_bddc_neumann_pc_factor_mat_solver_type": "mumps"}
+            "pc_bddc_neumann_pc_factor_mat_solver_type": "mumps",
+            "pc_bddc_use_deluxe_scaling": 1, "sub_schurs_symmetric": 0, "sub_schurs_hermitian": 0,
+            "sub_schurs_posdef": 0}

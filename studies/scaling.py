@@ -299,11 +299,11 @@ def summary_md(rows: list[dict], strong_rows: list[dict], proj: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-SHOWCASE_MESH_MM = 0.25  # the tube at 632,271 P2 DOFs: the largest run of the iterative path here
+SHOWCASE_MESH_MM = 0.21  # the tube at 1,039,089 P2 DOFs: the largest run of the iterative path here
 
 
 def showcase(out: Path, ranks: int) -> dict:
-    """The largest run of the iterative path measured here (``--showcase``, about 40 min on 2
+    """The largest run of the iterative path measured here (``--showcase``, about 80 min on 2
     ranks): the tube to its final load with linear = "gamg", its sidecar's figures."""
     scene = out / "scenes" / "tube_gamg_showcase.toml"
     scene.parent.mkdir(parents=True, exist_ok=True)
@@ -338,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--np", type=int, default=2, help="ranks of the refinement series")
     ap.add_argument("--quick", action="store_true", help="two small tube sizes only (the pipeline's test)")
     ap.add_argument("--showcase", action="store_true",
-                    help=f"only the showcase run: the tube at {SHOWCASE_MESH_MM} mm with GAMG (about 40 min)")
+                    help=f"only the showcase run: the tube at {SHOWCASE_MESH_MM} mm with GAMG (about 80 min)")
     args = ap.parse_args(argv)
     if args.showcase:
         rec = showcase(args.out, args.np)

@@ -59,7 +59,9 @@ def test_bddc_subdomain_matrices_sum_to_the_tangent_and_solve_it(tmp_path):
     """The bending actuator's tangent (13,593 DOFs) as two subdomain matrices (fem.matis): K x
     equals the assembled matrix's to rounding, so the ghost-cell restriction and the split
     Dirichlet diagonal lose nothing; BDDC then converges (GAMG does not, on this tangent) to
-    MUMPS's energy du . R within 1e-5."""
+    MUMPS's energy du . R within 1e-5.  With deluxe scaling it takes 22-24 iterations on two
+    subdomains (measured in five runs); with the multiplicity scaling it took 39-47, which the
+    bound of 32 rejects."""
     case = "cases/bending/8-10-16_dragon_skin_10_free.toml"
     recs = {}
     for solver in ("mumps", "bddc"):
@@ -70,7 +72,7 @@ def test_bddc_subdomain_matrices_sum_to_the_tangent_and_solve_it(tmp_path):
         recs[solver] = json.loads(path.read_text())
     b = recs["bddc"]
     assert b["matis_vs_aij_rel"] < 1e-13
-    assert b["converged"] and b["krylov_iterations"] < 150 and b["residual_rel"] < 1e-6
+    assert b["converged"] and b["krylov_iterations"] < 32 and b["residual_rel"] < 1e-6
     assert b["energy_Nmm"] == pytest.approx(recs["mumps"]["energy_Nmm"], rel=1e-5)
 
 
