@@ -59,9 +59,9 @@ def test_bddc_subdomain_matrices_sum_to_the_tangent_and_solve_it(tmp_path):
     """The bending actuator's tangent (13,593 DOFs) as two subdomain matrices (fem.matis): K x
     equals the assembled matrix's to rounding, so the ghost-cell restriction and the split
     Dirichlet diagonal lose nothing; BDDC then converges (GAMG does not, on this tangent) to
-    MUMPS's energy du . R within 1e-5.  With deluxe scaling it takes 22-24 iterations on two
-    subdomains (measured in five runs); with the multiplicity scaling it took 39-47, which the
-    bound of 32 rejects."""
+    MUMPS's energy du . R within 1e-5.  With deluxe scaling it took 22-24 iterations on two
+    subdomains (four runs whose counts were recorded); with the multiplicity scaling it took
+    39-47, which the bound of 32 rejects."""
     case = "cases/bending/8-10-16_dragon_skin_10_free.toml"
     recs = {}
     for solver in ("mumps", "bddc"):
