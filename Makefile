@@ -50,6 +50,7 @@ test-cases: setup
 
 bench: setup
 	$(PYTHON) -m fem.bench --np $(NP)
+	$(PYTHON) -m fem.bench_jit --np $(NP)
 	$(PYTHON) -m analytic.bench
 	$(PYTHON) -m studies.bench_bending --np $(NP)
 

@@ -29,9 +29,17 @@ def _circumferential_x(x, geometry: dict[str, Any]):
 
 def _square_hoop_x(x, geometry: dict[str, Any]):
     """Hoop direction of a square tube along x, centred at (y_c, 0), y_c = wo/2 (the actuator):
-    along z on the top and bottom walls (|y - y_c| > |z|), along y on the side walls."""
+    along z on the top and bottom walls (|y - y_c| > |z|), along y on the side walls.
+
+    The diagonals |y - y_c| = |z| hold quadrature points: the grid's corner boxes are cut into
+    tetrahedra symmetric about them, and symmetric rules put points on a cell's planes of
+    symmetry.  There the comparison is a tie that rounding decides, so the compiler's flags
+    chose the direction (measured on 8-10-16 at 4 mm: the residual moved by 3.2e-3 relative
+    between -O2 and -O3 -march=native, which contracts to fused multiply-adds).  A margin of
+    1e-9 mm, far above rounding (1e-14 mm here) and far below any element, gives a tie to the
+    side walls whatever the arithmetic."""
     yc = 0.5 * geometry.get("wo_mm", 16.0)
-    top_bottom = ufl.gt(abs(x[1] - yc), abs(x[2]))
+    top_bottom = ufl.gt(abs(x[1] - yc), abs(x[2]) + 1e-9)
     t = ufl.conditional(top_bottom, 1.0, 0.0) * ufl.as_vector((0.0, 0.0, 1.0)) + \
         ufl.conditional(top_bottom, 0.0, 1.0) * ufl.as_vector((0.0, 1.0, 0.0))
     return t, ufl.as_vector((1.0, 0.0, 0.0))

@@ -30,7 +30,8 @@ def fem_env() -> dict[str, str]:
 
 
 def run_fem(*args: str, ranks: int = 1, cwd: Path | None = None, timeout: float | None = None,
-            module: str = "fem") -> subprocess.CompletedProcess:
-    """``python -m MODULE ARGS`` (``fem`` by default) on ``ranks`` ranks, its output captured."""
+            module: str = "fem", env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """``python -m MODULE ARGS`` (``fem`` by default) on ``ranks`` ranks, its output captured;
+    ``env`` adds variables (mpirun hands a local launch's environment to its ranks)."""
     return subprocess.run(fem_command(*args, ranks=ranks, module=module), cwd=cwd, capture_output=True, text=True,
-                          env=fem_env(), timeout=timeout)
+                          env={**fem_env(), **(env or {})}, timeout=timeout)

@@ -125,6 +125,10 @@ class NewtonSolver:
         self.A = fpetsc.create_matrix(self.dR)
         self.b = fpetsc.create_vector(self.R)
         self.x = self.u.vector.copy()
+        # the owned Dirichlet dofs, and a work vector for (x - g) on them (_lifting_needed)
+        self._owned_bc_dofs = np.concatenate([bc.dof_indices()[0][: bc.dof_indices()[1]] for bc in bcs]
+                                             + [np.zeros(0, dtype=np.int32)])
+        self._bc_gap = self.x.duplicate()
         self.fields = fields or {}
         self._split: list[tuple[str, PETSc.IS]] = []
         if spec.linear == "gamg" and not self.fields:
@@ -257,13 +261,24 @@ class NewtonSolver:
         x.copy(self.u.vector)
         self.u.x.scatter_forward()
 
+    def _lifting_needed(self, x: PETSc.Vec) -> bool:
+        """Whether x misses a Dirichlet value g anywhere (all ranks).  The lifting adds
+        -K[:, bc] (g - x)[bc] to the residual, exactly zero when x already holds g: then its pass
+        over the cells (which packs every coefficient of the tangent form) can be skipped."""
+        with self._bc_gap.localForm() as gap:
+            gap.set(0.0)
+        fpetsc.set_bc(self._bc_gap, self.bcs, x, -1.0)  # x - g on the Dirichlet dofs, 0 elsewhere
+        local = bool(np.any(self._bc_gap.getArray(readonly=True)[self._owned_bc_dofs] != 0.0))
+        return self.comm.allreduce(local, op=MPI.LOR)
+
     def _residual(self, snes: PETSc.SNES, x: PETSc.Vec, b: PETSc.Vec) -> None:
         t0 = time.perf_counter()
         self._sync(x)
         with b.localForm() as bl:
             bl.set(0.0)
         fpetsc.assemble_vector(b, self.R)
-        fpetsc.apply_lifting(b, [self.dR], bcs=[self.bcs], x0=[x], scale=-1.0)
+        if self._lifting_needed(x):
+            fpetsc.apply_lifting(b, [self.dR], bcs=[self.bcs], x0=[x], scale=-1.0)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         fpetsc.set_bc(b, self.bcs, x, -1.0)
         self.timers["assemble_s"] += time.perf_counter() - t0

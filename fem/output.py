@@ -33,6 +33,7 @@ from dolfinx import fem, io
 from mpi4py import MPI
 
 from .errors import SceneError
+from .jit import active_compile_args
 from .problem import Mechanics
 
 
@@ -111,6 +112,7 @@ def versions() -> dict[str, str]:
         "gmsh": gmsh.__version__,
         "numpy": np.__version__,
         "mpi": MPI.Get_library_version().splitlines()[0].strip(),
+        "jit_compile_args": " ".join(active_compile_args()),
     }
 
 

@@ -29,6 +29,7 @@ from scenes import COMPONENTS, Fidelity, Scene
 
 from .errors import SceneError
 from .fibers import fiber_direction
+from .jit import configure as configure_jit
 from .loads import (
     Contact,
     FollowerPressure,
@@ -40,6 +41,9 @@ from .loads import (
     deformed_area_normal,
     follower_pressure,
 )
+
+# every form compiled from here on: -O2 -fno-math-errno (fem.jit)
+configure_jit()
 
 # a point within this of a rigid plane (mm, the coordinates' round-off) touches it: there the
 # penalty's tangent and a moving plate's load vector are taken from the right (fem.loads.Contact)

@@ -94,6 +94,12 @@ def next_time(t: float, dt: float, span: float, t_end: float, stops: list[float]
     return t_end if t_end - t_new < 1e-9 * span else t_new
 
 
+def lagrange_weights(nodes: tuple[float, ...], t: float) -> list[float]:
+    """The weights w_k of the polynomial through (nodes[k], f_k) at t: p(t) = sum_k w_k f_k, with
+    w_k = prod_{j != k} (t - t_j) / (t_k - t_j) (distinct nodes)."""
+    return [math.prod((t - b) / (a - b) for j, b in enumerate(nodes) if j != k) for k, a in enumerate(nodes)]
+
+
 def snap_to_breakpoint(t: float, stops: list[float], span: float) -> float:
     """A step that ends within 1e-9 of the path of a breakpoint has landed on it: otherwise the
     next step would be of (near) zero length (measured: dt = 5.55e-17, a wasted solve, the
@@ -195,7 +201,8 @@ class LoadSteps(_Path):
         solver, u, ctl = self.solver, self.solver.u, self.control
         u_n = u.vector.copy()
         u_nm1 = u.vector.copy()
-        t, t_prev = self.t_start, None
+        u_nm2 = u.vector.copy()
+        t, t_prev, t_prev2 = self.t_start, None, None
         span, stops, t_end = self.t_end - self.t_start, self.stops, self.t_end
         comm = u.function_space.mesh.comm
         while t < t_end - 1e-12 * span:
@@ -205,6 +212,16 @@ class LoadSteps(_Path):
             t0 = time.perf_counter()
             self.set_load(t_new)
             predicted = self.predictor == "tangent" and bool(self.steps) and solver.tangent_predict()
+            if self.predictor == "quadratic" and t_prev2 is not None and t_prev is not None:
+                # The parabola through the last three converged states, at t_new (Lagrange).
+                u.vector.set(0.0)
+                for wk, vk in zip(lagrange_weights((t_prev2, t_prev, t), t_new), (u_nm2, u_nm1, u_n)):
+                    u.vector.axpy(wk, vk)
+                u.x.scatter_forward()
+                predicted = math.isfinite(solver.residual_norm())
+                if not predicted:
+                    u_n.copy(u.vector)
+                    u.x.scatter_forward()
             if not predicted and t_prev is not None and self.predictor != "none":
                 # Secant predictor u_n + (dt/dt_prev)(u_n - u_{n-1}).
                 w = (t_new - t) / (t - t_prev)
@@ -227,10 +244,12 @@ class LoadSteps(_Path):
             if res.converged and jmin > 0.0:
                 _converged(self.steps, t_new, t_new - t, res, t0, jmin, self.on_converged, self.progress,
                            self.describe, f"dt={t_new - t:.3g}")
+                u_nm1.copy(u_nm2)
                 u_n.copy(u_nm1)
                 u.vector.copy(u_n)
                 # The load path has a kink at a breakpoint: do not extrapolate across it.
                 landed = snap_to_breakpoint(t_new, stops, span)
+                t_prev2 = None if landed in stops else t_prev
                 t_prev, t = (None if landed in stops else t), landed
                 self.t = t
                 ctl.accepted(res.iterations)
@@ -399,7 +418,9 @@ def ramp(
 
     ``breakpoints`` are load parameters the ramp lands on exactly (kinks of a load path).
     The Newton initial guess (``predictor``): "secant", the linear extrapolation of the last two
-    converged states (not across a breakpoint); "tangent", u_n - K^-1 R(u_n, t_new) with the
+    converged states (not across a breakpoint); "quadratic", the parabola through the last three
+    (``lagrange_weights``; the secant until there are three, and again after a breakpoint);
+    "tangent", u_n - K^-1 R(u_n, t_new) with the
     last step's factorization (``NewtonSolver.tangent_predict``; the secant where there is
     none); "none", u_n.
     ``slack`` (the Mechanics' fem.Constant, or None): if the first step fails from the reference

@@ -218,8 +218,8 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
                         f"({', '.join(bc.name for bc in bcs if bc.name) or 'no bc has a name'})")
         if mirror[0].line or len(mirror[0].fix) != 1:
             fail(where, f"[[bc]] '{mirror[0].name}' is not a mirror plane: it must fix one component on surfaces")
-    if solver.predictor not in ("secant", "tangent", "none"):
-        fail("scene.solver.predictor", f"'{solver.predictor}' must be 'secant', 'tangent' or 'none'")
+    if solver.predictor not in ("secant", "tangent", "quadratic", "none"):
+        fail("scene.solver.predictor", f"'{solver.predictor}' must be 'secant', 'tangent', 'quadratic' or 'none'")
     if not 0.0 <= solver.jacobian_reuse_ratio < 1.0:
         fail("scene.solver.jacobian_reuse_ratio", f"{solver.jacobian_reuse_ratio} must be in [0, 1)")
     qois = tuple(build_table(f"scene.qoi[{i}]", QoISpec, q) for i, q in enumerate(data.get("qoi", [])))

@@ -168,6 +168,9 @@ class Family:
 # discretization error is far larger (the fidelity's newton_rtol).
 OLD_BENDING_SOLVER = {"rtol": 1e-9, "jacobian_reuse_ratio": 0.2, "predictor": "secant"}
 NEW_SOLVER = {"jacobian_reuse_ratio": 0.0, "predictor": "tangent"}
+# The free-bending scenes' since: the parabola through the last three converged states
+# (base_free.toml; the block scenes keep the tangent predictor, base_block.toml).
+FREE_SOLVER = {**NEW_SOLVER, "predictor": "quadratic"}
 TIGHT = {"rtol": 1e-9, **NEW_SOLVER}
 P2Q2 = {"degree": 2, "quadrature_degree": 2, "geometry_order": 1}
 P2Q4 = {"degree": 2, "quadrature_degree": 4, "geometry_order": 1}
@@ -185,11 +188,13 @@ ZONES1 = {"root_zone_mm": 1.0, "tip_zone_mm": 1.0, "zone_size_factor": 0.25}
 ZONES2 = {"root_zone_mm": 2.0, "tip_zone_mm": 2.0, "zone_size_factor": 0.25}
 
 
-def _bending_ladder() -> tuple[Point, ...]:
+def _bending_ladder(solver: dict[str, Any]) -> tuple[Point, ...]:
     """The fast and accurate presets before this study (baseline, accurate_before) and the
     scenes' presets now, then one lever at a time from the baseline (chord steps off, the
     tangent predictor, the looser Newton tolerance), then mesh, quadrature, element, and the
-    graded zones at the clamp and the tip."""
+    graded zones at the clamp and the tip.  ``solver``: the scenes' solver now, of every point
+    after the levers (FREE_SOLVER for free bending, NEW_SOLVER for the block); h4_q2_tangent is
+    h4_q2 with the tangent predictor, the free scenes' fast before the quadratic one."""
     h4 = {"mesh_size_mm": 4.0, **BENDING_STEPS}
     return (
         Point("baseline", {**h4, **P2Q2}, OLD_BENDING_SOLVER),
@@ -198,26 +203,27 @@ def _bending_ladder() -> tuple[Point, ...]:
         Point("accurate", preset="accurate"),
         Point("lever_no_chord", {**h4, **P2Q2}, {**OLD_BENDING_SOLVER, "jacobian_reuse_ratio": 0.0}),
         Point("lever_tangent", {**h4, **P2Q2}, TIGHT),
-        Point("h4_q2", {**h4, **P2Q2, **LOOSE}, NEW_SOLVER),
-        Point("h4_q4", {**h4, **P2Q4, **LOOSE}, NEW_SOLVER),
-        Point("h4_q2_axial12", {**h4, **P2Q2, **LOOSE}, NEW_SOLVER, geometry={"axial_size_factor": 3.0}),
-        Point("h2_q2", {"mesh_size_mm": 2.0, **P2Q2, **BENDING_STEPS, **LOOSE}, NEW_SOLVER),
+        Point("h4_q2", {**h4, **P2Q2, **LOOSE}, solver),
+        Point("h4_q2_tangent", {**h4, **P2Q2, **LOOSE}, NEW_SOLVER),
+        Point("h4_q4", {**h4, **P2Q4, **LOOSE}, solver),
+        Point("h4_q2_axial12", {**h4, **P2Q2, **LOOSE}, solver, geometry={"axial_size_factor": 3.0}),
+        Point("h2_q2", {"mesh_size_mm": 2.0, **P2Q2, **BENDING_STEPS, **LOOSE}, solver),
         Point("h4r2_p1", {**h4, "refine": 2, "degree": 1, "quadrature_degree": 2, "geometry_order": 1, **LOOSE},
-              NEW_SOLVER),
+              solver),
         # twice the divisions across (every thin layer two elements thick), the same 8 mm along
-        Point("h4r2_axial8_q2", {**h4, "refine": 2, **P2Q2, **LOOSE}, NEW_SOLVER,
+        Point("h4r2_axial8_q2", {**h4, "refine": 2, **P2Q2, **LOOSE}, solver,
               geometry={"axial_size_factor": 4.0}),
         # Q2 hexahedra on the same grid boxes (the same nodes, so the same DOFs as P2 tetrahedra):
         # 3 x 3 x 3 Gauss points (q4), and the reduced 2 x 2 x 2 (q2)
-        Point("hex_h4_q4", {**h4, **P2Q4, **HEX, **LOOSE}, NEW_SOLVER),
-        Point("hex_h4_q2", {**h4, **P2Q2, **HEX, **LOOSE}, NEW_SOLVER),
-        Point("hex_h2_q4", {"mesh_size_mm": 2.0, **P2Q4, **BENDING_STEPS, **HEX, **LOOSE}, NEW_SOLVER),
+        Point("hex_h4_q4", {**h4, **P2Q4, **HEX, **LOOSE}, solver),
+        Point("hex_h4_q2", {**h4, **P2Q2, **HEX, **LOOSE}, solver),
+        Point("hex_h2_q4", {"mesh_size_mm": 2.0, **P2Q4, **BENDING_STEPS, **HEX, **LOOSE}, solver),
         # the graded zones at the clamp and the tip: the axial size at the two singular planes
         Point("graded_h4_q2_axial12", {**h4, **P2Q2, **LOOSE, "mesh": {**ZONES1, "axial_size_factor": 3.0}},
-              NEW_SOLVER),
-        Point("graded_h4_q2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES1}, NEW_SOLVER),
-        Point("graded_h4_q2_zone2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES2}, NEW_SOLVER),
-        Point("graded_h2_q2", {"mesh_size_mm": 2.0, **P2Q2, **BENDING_STEPS, **LOOSE, "mesh": ZONES2}, NEW_SOLVER),
+              solver),
+        Point("graded_h4_q2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES1}, solver),
+        Point("graded_h4_q2_zone2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES2}, solver),
+        Point("graded_h2_q2", {"mesh_size_mm": 2.0, **P2Q2, **BENDING_STEPS, **LOOSE, "mesh": ZONES2}, solver),
     )
 
 
@@ -281,7 +287,7 @@ FAMILIES: dict[str, Family] = {
     # twin stay as cross-checks
     "bending_free": Family(
         case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
-        grid=GRADED_GRID, overlay="", ladder=_bending_ladder(),
+        grid=GRADED_GRID, overlay="", ladder=_bending_ladder(FREE_SOLVER),
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BENDING_WHY,
         cross_checks=(SHORT, SHORT_HEX)),
     # (still the first, uniform grid and the first order study: a graded block reference is open)
@@ -289,8 +295,9 @@ FAMILIES: dict[str, Family] = {
         case="cases/bending/8-10-16_dragon_skin_10_block.toml", key="block_force_N_at_75kPa", qois=block_qois,
         grid=BENDING_GRID,
         overlay='[[stop]]\nqoi = "block_force_N"\nbelow = 0.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 99.999\n',
-        ladder=tuple(p for p in _bending_ladder() if p.label in ("baseline", "accurate_before", "fast", "accurate",
-                                                                 "h4_q2", "h2_q2", "h4r2_axial8_q2")),
+        ladder=tuple(p for p in _bending_ladder(NEW_SOLVER)
+                     if p.label in ("baseline", "accurate_before", "fast", "accurate", "h4_q2", "h2_q2",
+                                    "h4r2_axial8_q2")),
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BLOCK_WHY),
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,

@@ -183,3 +183,35 @@ def test_tangent_predictor_reaches_the_same_state_in_fewer_newton_iterations(cas
         runs["secant"].steps[-1]["inner_radius_mm"], rel=1e-7)
     assert runs["tangent"].error_rel < 1e-3
     assert its["tangent"] < its["secant"], its
+
+
+def test_lagrange_weights_reproduce_a_parabola():
+    """The quadratic predictor's weights: exact on every polynomial of degree 2, whatever the
+    (unequal) steps; on a cubic the error is f'''/6 prod (t - t_k)."""
+    from fem.stepping import lagrange_weights
+
+    nodes, t = (0.1, 0.25, 0.3), 0.42
+    w = lagrange_weights(nodes, t)
+    assert sum(w) == pytest.approx(1.0, abs=1e-14)
+    for f in (lambda s: 2.0 - 3.0 * s + 5.0 * s * s, lambda s: s, lambda s: 7.0):
+        assert sum(wk * f(tk) for wk, tk in zip(w, nodes)) == pytest.approx(f(t), abs=1e-13)
+    cubic = sum(wk * tk**3 for wk, tk in zip(w, nodes)) - t**3
+    assert cubic == pytest.approx(-np.prod([t - tk for tk in nodes]), rel=1e-12)
+    assert lagrange_weights((0.0, 1.0), 2.0) == pytest.approx([-1.0, 2.0])  # the secant's
+
+
+@pytest.mark.parametrize("case", ["tube_yeoh"])
+def test_quadratic_predictor_reaches_the_same_state_in_fewer_newton_iterations(case, tmp_path):
+    """solver.predictor = "quadratic" (the parabola through the last three converged states): the
+    same converged states as the secant predictor to the residual tolerance, in fewer Newton
+    iterations on this smooth path."""
+    def predictor(kind):
+        def edit(d):
+            d["solver"] = {**d.get("solver", {}), "predictor": kind}
+        return edit
+    runs = {k: run(variant(case, edit=predictor(k)), tmp_path, k) for k in ("secant", "quadratic")}
+    its = {k: json.loads((r.folder / "sidecar.json").read_text())["newton_iterations_total"] for k, r in runs.items()}
+    assert runs["quadratic"].steps[-1]["inner_radius_mm"] == pytest.approx(
+        runs["secant"].steps[-1]["inner_radius_mm"], rel=1e-7)
+    assert runs["quadratic"].error_rel < 1e-3
+    assert its["quadratic"] < its["secant"], its

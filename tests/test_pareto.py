@@ -199,7 +199,9 @@ def test_the_presets_baseline_differs_from_each_bending_case_only_by_the_old_sol
         path = tmp_path / f"{case.replace('/', '_')}.toml"
         path.write_text(presets.baseline_text(case))
         base, shipped = load_scene(path), load_scene(ROOT / "cases" / f"{case}.toml")
-        assert (shipped.solver.jacobian_reuse_ratio, shipped.solver.predictor) == (0.0, "tangent"), case
+        # the free scenes extrapolate by a parabola; the block's contact kink takes the tangent (base_block.toml)
+        predictor = "tangent" if case.endswith("_block") else "quadratic"
+        assert (shipped.solver.jacobian_reuse_ratio, shipped.solver.predictor) == (0.0, predictor), case
         assert shipped.fidelity("fast").newton_rtol == 1e-6, case
         assert (base.solver.jacobian_reuse_ratio, base.solver.predictor, base.solver.rtol) == (0.2, "secant", 1e-9)
         assert base.fidelity("fast") == dataclasses.replace(shipped.fidelity("fast"), newton_rtol=0.0), case
