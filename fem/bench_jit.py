@@ -10,7 +10,7 @@ Two parts, both written to ``results/bench/jit.json`` (and a table, ``jit.md``):
 * **runs**: the default case at its fast fidelity on ``--np`` ranks, once with
   ``SPA_JIT_COMPILE_ARGS`` set to the baseline and once with the project's flags; the ratio of
   their stepping times (``solve_s``: the JIT compilation is in ``setup_s``, outside it), with the
-  Newton iterations and p180 of both, which must agree.
+  Newton iterations and p180 of both: the accepted steps and their iterations must be the same.
 """
 
 from __future__ import annotations
@@ -117,6 +117,8 @@ def run_pair(np_: int, out: Path) -> dict[str, Any]:
         p = np.array([0.0] + [s["pressure_kPa"] for s in steps])
         a = np.array([0.0] + [s["tip_angle_deg"] for s in steps])
         rec[name] = {"flags": side["versions"]["jit_compile_args"], "status": side["status"],
+                     "accepted": [(s["t"], s["newton_iterations"]) for s in steps],
+                     "failed_steps": side["failed_steps"],
                      "dofs": side["mesh"]["dofs"], "newton_iterations": side["newton_iterations_total"],
                      "p180_kPa": crossing(p, a, 180.0), "total_s": round(side["wall_s"]["total_s"], 2),
                      "setup_s": round(side["wall_s"]["setup_s"], 2), "solve_s": round(side["wall_s"]["solve_s"], 2),
@@ -126,7 +128,11 @@ def run_pair(np_: int, out: Path) -> dict[str, Any]:
         b, q = rec["baseline"], rec["project"]
         rec["solve_ratio"] = round(q["solve_s"] / b["solve_s"], 3)
         rec["assemble_ratio"] = round(q["assemble_s"] / b["assemble_s"], 3)
-        rec["same_newton"] = b["newton_iterations"] == q["newton_iterations"]
+        # The same accepted steps with the same Newton iterations each.  The totals may differ by a
+        # few: a failed attempt's count (where the residual first grows past its bound) is decided
+        # at round-off, and the 2-rank MUMPS factorization is not bitwise reproducible.
+        rec["same_path"] = len(b["accepted"]) == len(q["accepted"]) and all(
+            abs(x[0] - y[0]) <= 1e-12 and x[1] == y[1] for x, y in zip(b.pop("accepted"), q.pop("accepted")))
         if b["p180_kPa"] and q["p180_kPa"]:
             rec["p180_diff_rel"] = abs(q["p180_kPa"] / b["p180_kPa"] - 1.0)
     return rec
@@ -170,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "jit.md").write_text(table(kernels, run))
     print(f"wrote {args.out / 'jit.json'}")
     same = all(k["tangent_diff_rel"] < 1e-12 and k["residual_diff_rel"] < 1e-12 for k in kernels)
-    return 0 if same and (not run or run.get("same_newton")) else 1
+    return 0 if same and (not run or run.get("same_path")) else 1
 
 
 if __name__ == "__main__":
