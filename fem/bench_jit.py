@@ -30,26 +30,16 @@ RUN_CASE = "bending/8-10-16_dragon_skin_10_free"
 REPEATS = 6
 
 
-def _deform(mech: Any) -> None:
-    """A smooth displacement of a few per cent strain (mm): a state where every law is nonlinear."""
+def deformed_mechanics(case: str) -> tuple[Any, Any]:
+    """(the Mechanics, the fidelity) of ``case`` at its fast mesh on this rank alone, at load t =
+    0.2 and a smooth displacement of a few per cent strain (mm): a state where every law is
+    nonlinear and the follower pressure acts."""
     import numpy as np
-
-    mech.u.interpolate(lambda x: np.vstack([-2e-3 * x[0] * x[1], 1e-3 * x[0] ** 2, 5e-4 * x[0] * x[2]]))
-    mech.u.x.scatter_forward()
-
-
-def kernel_record(case: str, repeats: int = REPEATS) -> dict[str, Any]:
-    """Assembly times of the tangent and the residual of ``case`` (fast mesh, 1 rank), baseline
-    flags against the project's, at one deformed state (module docstring)."""
-    from dolfinx import fem
-    from dolfinx.fem import petsc as fpetsc
     from mpi4py import MPI
-    from petsc4py import PETSc
 
     from geometry import create_mesh
     from materials.resolve import resolve_material
 
-    from .jit import compile_args
     from .problem import build_mechanics
     from .scene import load_scene
 
@@ -60,7 +50,22 @@ def kernel_record(case: str, repeats: int = REPEATS) -> dict[str, Any]:
                                      fid.geometry_order, MPI.COMM_SELF, refine=fid.refine, cell=fid.cell)
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
     mech.set_load(0.2)
-    _deform(mech)
+    mech.u.interpolate(lambda x: np.vstack([-2e-3 * x[0] * x[1], 1e-3 * x[0] ** 2, 5e-4 * x[0] * x[2]]))
+    mech.u.x.scatter_forward()
+    return mech, fid
+
+
+def kernel_record(case: str, repeats: int = REPEATS) -> dict[str, Any]:
+    """Assembly times of the tangent and the residual of ``case`` (fast mesh, 1 rank), baseline
+    flags against the project's, at one deformed state (module docstring)."""
+    from dolfinx import fem
+    from dolfinx.fem import petsc as fpetsc
+    from petsc4py import PETSc
+
+    from .jit import compile_args
+
+    mech, fid = deformed_mechanics(case)
+    mesh = mech.mesh
     rec: dict[str, Any] = {"case": case, "dofs": mech.dofs, "cells": mesh.topology.index_map(3).size_local,
                            "element": mech.element, "quadrature_degree": fid.quadrature_degree}
     built = {}

@@ -168,21 +168,22 @@ def test_span_is_the_deformed_outer_radius(tmp_path):
     assert s.steps[-1]["span_x_mm"] > 20.5  # it moved
 
 
-@pytest.mark.parametrize("case", ["tube_fiber", "tube_yeoh"])
-def test_tangent_predictor_reaches_the_same_state_in_fewer_newton_iterations(case, tmp_path):
-    """solver.predictor = "tangent" (u_n - K^-1 R(u_n, t_new), the last factorization): the
-    converged states are the same to the residual tolerance, and it needs fewer Newton
-    iterations than the secant predictor, whose extrapolation is not the linearized response."""
-    def predictor(kind):
+@pytest.mark.parametrize("case,kind", [("tube_fiber", "tangent"), ("tube_yeoh", "tangent"), ("tube_yeoh", "quadratic")])
+def test_predictor_reaches_the_same_state_in_fewer_newton_iterations_than_the_secant(case, kind, tmp_path):
+    """solver.predictor = "tangent" (u_n - K^-1 R(u_n, t_new), the last factorization) and
+    "quadratic" (the parabola through the last three converged states): the converged states are
+    the secant predictor's to the residual tolerance, in fewer Newton iterations on these smooth
+    paths (the secant's extrapolation is neither the linearized response nor second order)."""
+    def predictor(name):
         def edit(d):
-            d["solver"] = {**d.get("solver", {}), "predictor": kind}
+            d["solver"] = {**d.get("solver", {}), "predictor": name}
         return edit
-    runs = {k: run(variant(case, edit=predictor(k)), tmp_path, k) for k in ("secant", "tangent")}
+    runs = {k: run(variant(case, edit=predictor(k)), tmp_path, k) for k in ("secant", kind)}
     its = {k: json.loads((r.folder / "sidecar.json").read_text())["newton_iterations_total"] for k, r in runs.items()}
-    assert runs["tangent"].steps[-1]["inner_radius_mm"] == pytest.approx(
-        runs["secant"].steps[-1]["inner_radius_mm"], rel=1e-7)
-    assert runs["tangent"].error_rel < 1e-3
-    assert its["tangent"] < its["secant"], its
+    last = {k: r.steps[-1]["inner_radius_mm"] for k, r in runs.items()}
+    assert last[kind] == pytest.approx(last["secant"], rel=1e-7)
+    assert runs[kind].error_rel < 1e-3
+    assert its[kind] < its["secant"], its
 
 
 def test_lagrange_weights_reproduce_a_parabola():
@@ -198,20 +199,3 @@ def test_lagrange_weights_reproduce_a_parabola():
     cubic = sum(wk * tk**3 for wk, tk in zip(w, nodes)) - t**3
     assert cubic == pytest.approx(-np.prod([t - tk for tk in nodes]), rel=1e-12)
     assert lagrange_weights((0.0, 1.0), 2.0) == pytest.approx([-1.0, 2.0])  # the secant's
-
-
-@pytest.mark.parametrize("case", ["tube_yeoh"])
-def test_quadratic_predictor_reaches_the_same_state_in_fewer_newton_iterations(case, tmp_path):
-    """solver.predictor = "quadratic" (the parabola through the last three converged states): the
-    same converged states as the secant predictor to the residual tolerance, in fewer Newton
-    iterations on this smooth path."""
-    def predictor(kind):
-        def edit(d):
-            d["solver"] = {**d.get("solver", {}), "predictor": kind}
-        return edit
-    runs = {k: run(variant(case, edit=predictor(k)), tmp_path, k) for k in ("secant", "quadratic")}
-    its = {k: json.loads((r.folder / "sidecar.json").read_text())["newton_iterations_total"] for k, r in runs.items()}
-    assert runs["quadratic"].steps[-1]["inner_radius_mm"] == pytest.approx(
-        runs["secant"].steps[-1]["inner_radius_mm"], rel=1e-7)
-    assert runs["quadratic"].error_rel < 1e-3
-    assert its["quadratic"] < its["secant"], its

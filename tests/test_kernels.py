@@ -14,27 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import ROOT, variant
+from helpers import variant
 
 
 def _actuator():
-    from mpi4py import MPI
+    from fem.bench_jit import deformed_mechanics
 
-    from fem.bench_jit import _deform
-    from fem.problem import build_mechanics
-    from fem.scene import load_scene
-    from geometry import create_mesh
-    from materials.resolve import resolve_material
-
-    scene = load_scene(str(ROOT / "cases" / "bending" / "8-10-16_dragon_skin_10_free.toml"))
-    fid = scene.fidelity("fast")
-    materials = {n: resolve_material(n, m) for n, m in scene.materials.items()}
-    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
-                                     fid.geometry_order, MPI.COMM_SELF, refine=fid.refine, cell=fid.cell)
-    mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
-    mech.set_load(0.2)
-    _deform(mech)
-    return mech
+    return deformed_mechanics("bending/8-10-16_dragon_skin_10_free")[0]
 
 
 def _residual(mech, flags):
