@@ -102,9 +102,7 @@ def kernel_record(case: str, repeats: int = REPEATS) -> dict[str, Any]:
 
 def run_pair(np_: int, out: Path) -> dict[str, Any]:
     """The default case, fast, on ``np_`` ranks: baseline flags, then the project's (module docstring)."""
-    import numpy as np
-
-    from studies.runner import crossing
+    from studies.cases import key_number
 
     from .jit import COMPILE_ARGS
 
@@ -119,13 +117,11 @@ def run_pair(np_: int, out: Path) -> dict[str, Any]:
             continue
         side = json.loads((folder / "sidecar.json").read_text())
         steps = json.loads((folder / "history.json").read_text())["steps"]
-        p = np.array([0.0] + [s["pressure_kPa"] for s in steps])
-        a = np.array([0.0] + [s["tip_angle_deg"] for s in steps])
         rec[name] = {"flags": side["versions"]["jit_compile_args"], "status": side["status"],
                      "accepted": [(s["t"], s["newton_iterations"]) for s in steps],
                      "failed_steps": side["failed_steps"],
                      "dofs": side["mesh"]["dofs"], "newton_iterations": side["newton_iterations_total"],
-                     "p180_kPa": crossing(p, a, 180.0), "total_s": round(side["wall_s"]["total_s"], 2),
+                     "p180_kPa": key_number(RUN_CASE, steps), "total_s": round(side["wall_s"]["total_s"], 2),
                      "setup_s": round(side["wall_s"]["setup_s"], 2), "solve_s": round(side["wall_s"]["solve_s"], 2),
                      "assemble_s": round(side["wall_s"]["assemble_s"], 2),
                      "linear_solve_s": round(side["wall_s"]["linear_solve_s"], 2)}

@@ -126,8 +126,8 @@ class NewtonSolver:
         self.b = fpetsc.create_vector(self.R)
         self.x = self.u.vector.copy()
         # the owned Dirichlet dofs, and a work vector for (x - g) on them (_lifting_needed)
-        self._owned_bc_dofs = np.concatenate([bc.dof_indices()[0][: bc.dof_indices()[1]] for bc in bcs]
-                                             + [np.zeros(0, dtype=np.int32)])
+        owned = [dofs[:n_owned] for dofs, n_owned in (bc.dof_indices() for bc in bcs)]
+        self._owned_bc_dofs = np.concatenate([*owned, np.zeros(0, dtype=np.int32)])
         self._bc_gap = self.x.duplicate()
         self.fields = fields or {}
         self._split: list[tuple[str, PETSc.IS]] = []

@@ -35,9 +35,10 @@ def _residual(mech, flags):
 
 def _has_fma() -> bool:
     try:
-        return " fma " in Path("/proc/cpuinfo").read_text().split("flags", 2)[1].split("\n", 1)[0] + " "
-    except (OSError, IndexError):
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
         return False
+    return any("fma" in line.split(":", 1)[-1].split() for line in lines if line.startswith("flags"))
 
 
 @pytest.mark.slow
