@@ -123,9 +123,9 @@ scaling: setup
 pareto: setup
 	$(PYTHON) -m studies.pareto --np $(NP)
 
-# The bending scenes' solver (no chord steps, the tangent predictor, Newton rtol 1e-6) against the
-# one before it, on all twelve bending cases in one invocation: results/pareto/bending_presets.md
-# (about 30 min; docs/fidelity.md).
+# The bending scenes' fast preset (the graded grid and the solver now) against the fast before it
+# (its ungraded grid and solver), on all twelve bending cases in one invocation:
+# results/pareto/bending_presets.md (about 26 min; docs/fidelity.md).
 presets: setup
 	$(PYTHON) -m studies.presets --np $(NP)
 

@@ -1,7 +1,9 @@
 """One tangent solve of a scene at a given mesh size, as a run would make it: the scaling probe.
 
 ``python -m fem.linear_probe SCENE --mesh-size-mm H --solver mumps|gamg|bddc [--load T] --json OUT``
-meshes the scene at H, assembles its tangent K and residual R at u = 0 with the load at T (the
+meshes the scene's geometry at H (its default fidelity's element, quadrature and cell, without
+that fidelity's own meshing keys such as the bending presets' graded zones, so that the records
+at every H are one uniform grid family), assembles its tangent K and residual R at u = 0 with the load at T (the
 small-strain tangent plus the follower pressure's load stiffness: the conditioning a run's first
 Newton iteration meets), and solves K du = -R with the options a run of ``[solver] linear =
 SOLVER`` uses (``fem.petsc_options``; ``--petsc`` adds or overrides).  ``bddc`` (probe only, not a
@@ -63,7 +65,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     if not mesh_size_mm > 0:
         raise SceneError(f"--mesh-size-mm {mesh_size_mm}: must be > 0")
     scene = load_scene(scene_path)
-    fid = dataclasses.replace(scene.fidelity(None), mesh_size_mm=mesh_size_mm)
+    fid = dataclasses.replace(scene.fidelity(None), mesh_size_mm=mesh_size_mm, mesh={})
     spec = dataclasses.replace(scene.solver, linear=solver, petsc={**scene.solver.petsc, **(petsc or {})})
     materials = {name: resolve_material(name, m) for name, m in scene.materials.items()}
     t0 = time.perf_counter()

@@ -297,7 +297,7 @@ FAMILIES: dict[str, Family] = {
         overlay='[[stop]]\nqoi = "block_force_N"\nbelow = 0.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 99.999\n',
         ladder=tuple(p for p in _bending_ladder(NEW_SOLVER)
                      if p.label in ("baseline", "accurate_before", "fast", "accurate", "h4_q2", "h2_q2",
-                                    "h4r2_axial8_q2")),
+                                    "h4r2_axial8_q2", "graded_h4_q2_axial12", "graded_h4_q2")),
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BLOCK_WHY),
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,

@@ -1,20 +1,24 @@
-"""``make presets``: the bending scenes' solver re-chosen from the measured front, checked on all twelve.
+"""``make presets``: the bending scenes' fast preset against the fast of before, on all twelve.
 
-``make pareto`` measured the solver levers on one scene (8-10-16 Dragon Skin 10, free): no chord
-steps, the tangent predictor and a Newton tolerance of 1e-6 left p180 unchanged to 6 digits and
-cut the Newton iterations from 505 to 198 (docs/fidelity.md).  ``cases/bending/base_free.toml``
-now carries them, so every bending scene (free and block) has them.  This study runs each of the
-twelve shipped bending cases at its fast fidelity twice in one invocation:
+``make pareto`` measured the levers on one scene (8-10-16 Dragon Skin 10, free): no chord steps,
+the tangent (block) or quadratic (free) predictor and a Newton tolerance of 1e-6 left p180
+unchanged to 6 digits and cut the Newton iterations from 505 to 164; the graded zones at the
+clamp and the tip cut p180's discretization error from +10.4 % to +4.6 % at the same DOFs
+(docs/fidelity.md).  ``cases/bending/base_free.toml`` now carries them, so every bending scene
+(free and block) has them.  This study runs each of the twelve shipped bending cases at its fast
+fidelity twice in one invocation:
 
-- ``baseline``: the solver before the change (chord steps at ratio 0.2, the secant predictor,
-  Newton rtol 1e-9), an overlay of the case;
+- ``baseline``: the fast of before, whole, as an overlay of the case: its ungraded grid (8 mm
+  along the axis everywhere, no zones) and its solver (chord steps at ratio 0.2, the secant
+  predictor, Newton rtol 1e-9);
 - ``shipped``: the case as shipped.
 
 Each run is its own ``mpirun -n NP python -m fem run``, one at a time (no two runs share the
 cores), so each pair's wall-time ratio is measured under the same conditions.  The key number is
 the case's own (``studies/cases.py``: p180 for free bending, the largest block force for block
-force); the two runs of a case must agree on it, since the levers change the path to an
-equilibrium, not the equilibrium.  Writes ``results/pareto/bending_presets.json`` and
+force).  The two runs differ in their grid, so the key numbers differ by the grid's share of the
+discretization error (p180 by some -5 %); the solver alone changes them by < 1e-4 (the block
+cases at a limit point by ~1e-3).  Writes ``results/pareto/bending_presets.json`` and
 ``bending_presets.md``; a run folder holding a finished run of the same scene text is read, not
 rerun.
 """
@@ -32,8 +36,9 @@ from .cases import CASES, key_number, shipped_cases
 from .pareto import OLD_BENDING_SOLVER, overlay
 from .runner import read_sidecar, run_many
 
-# The fast fidelity's own Newton tolerance is unset (0) in the baseline: the solver's rtol applies.
-BASELINE_FIDELITY = {"newton_rtol": 0.0}
+# The fast fidelity of before: its own Newton tolerance unset (0, so the solver's rtol applies)
+# and the ungraded grid (no zones; the scene's axial_size_factor, 8 mm along at 4 mm across).
+BASELINE_FIDELITY = "newton_rtol = 0.0\nmesh = { root_zone_mm = 0.0, tip_zone_mm = 0.0, axial_size_factor = 2.0 }\n"
 
 
 def bending_cases() -> list[str]:
@@ -41,10 +46,10 @@ def bending_cases() -> list[str]:
 
 
 def baseline_text(case: str) -> str:
-    """The overlay of ``case`` with the solver before the change, on its fast fidelity."""
+    """The overlay of ``case`` with the fast fidelity and the solver of before."""
     name = Path(case).name
     text = overlay(str(CASES / f"{case}.toml"), "", f"{name}_baseline", None, OLD_BENDING_SOLVER)
-    return text + "\n[fidelity.fast]\n" + "".join(f"{k} = {v!r}\n" for k, v in BASELINE_FIDELITY.items())
+    return text + "\n[fidelity.fast]\n" + BASELINE_FIDELITY
 
 
 def row(case: str, label: str, rec: dict[str, Any], side: dict[str, Any] | None) -> dict[str, Any]:
@@ -78,7 +83,8 @@ def _fmt(v: float | None, spec: str) -> str:
 
 
 def table(lines: list[dict[str, Any]], ranks: int) -> str:
-    head = (f"# The bending scenes' solver, before (baseline) and as shipped, fast fidelity, {ranks} ranks\n\n"
+    head = (f"# The bending scenes' fast fidelity, before (baseline: its grid and solver) and as shipped, "
+            f"{ranks} ranks\n\n"
             "Key number: p180 (kPa) of a free case, the largest block force (N) of a block case.  "
             "Newton: all iterations (failed step attempts included) / median per accepted step; "
             "failed: the step attempts cut.\n\n"

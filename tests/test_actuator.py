@@ -118,22 +118,26 @@ def test_graded_zones_refine_the_axis_at_the_clamp_and_at_the_tip_only():
         builder("actuator").validate(**{**dims, "root_zone_mm": -2.0})
 
 
-def test_a_fidelity_grades_its_own_mesh_and_the_others_keep_theirs():
-    """The DS10 8-10-16 free scene grades its accurate preset only ([fidelity.accurate] mesh =
-    {...}): its mesh has the section planes at 1 and 59 mm and 0.5 mm elements beside them; the
-    fast preset's mesh has neither."""
+def test_a_fidelity_grades_its_own_mesh_and_the_geometry_keeps_its_own():
+    """The bending presets grade their meshes ([fidelity.*] mesh = {...} in base_free.toml): both
+    put section planes at 1 and 59 mm with 0.5 mm elements beside them, fast with 11.6 mm
+    elements along the middle (axial_size_factor 3) and accurate with 7.25 mm (the scene's 2).
+    The scene's geometry alone, meshed at the same size, has neither plane."""
     from fem.scene import load_scene
 
     scene = load_scene("cases/bending/8-10-16_dragon_skin_10_free.toml")
     planes = {}
-    for name in ("fast", "accurate"):
-        fid = scene.fidelity(name)
-        mesh, _, _, _ = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
-                                    fid.geometry_order)
+    for name in ("fast", "accurate", "geometry"):
+        fid = scene.fidelity("fast" if name == "geometry" else name)
+        dims = scene.geometry if name == "geometry" else scene.mesh_geometry(fid)
+        mesh, _, _, _ = create_mesh(scene.geometry_builder, dims, fid.mesh_size_mm, fid.geometry_order)
         planes[name] = np.unique(np.round(np.concatenate(MPI.COMM_WORLD.allgather(mesh.geometry.x[:, 0])), 9))
-    assert {0.5, 1.0, 59.0, 59.5} <= set(planes["accurate"])
-    assert not {0.5, 1.0, 59.0, 59.5} & set(planes["fast"])
-    assert np.diff(planes["accurate"]).min() == pytest.approx(0.5) and np.diff(planes["fast"]).min() > 4.0
+    for name, middle in (("fast", 58.0 / 5), ("accurate", 58.0 / 8)):
+        assert {0.5, 1.0, 59.0, 59.5} <= set(planes[name]), name
+        steps = np.diff(planes[name][planes[name] <= 60.0])
+        assert steps.min() == pytest.approx(0.5) and steps.max() == pytest.approx(middle), name
+    assert not {0.5, 1.0, 59.0, 59.5} & set(planes["geometry"])
+    assert np.diff(planes["geometry"]).min() > 3.0
 
 
 def test_bad_dimension_in_a_scene_is_one_line(tmp_path):
@@ -187,12 +191,14 @@ def test_helix_lead_tilts_the_hoop_by_the_pitch_angle():
 
 
 def coarse(name, p_kPa, mesh_size_mm=4.0, edit=None, **edits):
-    """The scene ``name`` to p_kPa at 4 mm in large steps (an ``edit(d)`` of its data too)."""
+    """The scene ``name`` to p_kPa at 4 mm in large steps (an ``edit(d)`` of its data too), on the
+    ungraded grid these tests were measured on (the fast preset's own zones left out)."""
     extra = edit
 
     def edit(d):
         d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, p_kPa]]
         d["fidelity"]["fast"].update(mesh_size_mm=mesh_size_mm, dt_initial=0.25, dt_max=0.5)
+        d["fidelity"]["fast"].pop("mesh", None)
         d["geometry"].update(axial_size_factor=3.0)
         for k, v in edits.items():
             d["geometry"][k] = v

@@ -98,13 +98,14 @@ def test_a_hexahedron_scene_on_the_tube_is_one_line_naming_the_field(tmp_path):
 
 
 def _short(refine, cell):
-    """The order study's 10 mm segment (docs/fidelity.md) to 10 kPa in one step, at refine r."""
+    """The order study's 10 mm segment (docs/fidelity.md) to 10 kPa in one step, at refine r, on
+    the uniform grid it was measured on (without the presets' graded zones)."""
     def edit(d):
         d["geometry"]["length_mm"] = 10.0
         d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, 10.0]]
         d["stop"] = []
     return variant("bending/8-10-16_dragon_skin_10_free", edit=edit, mesh_size_mm=4.0, refine=refine, cell=cell,
-                   quadrature_degree=4, dt_initial=1.0, dt_max=1.0)
+                   quadrature_degree=4, dt_initial=1.0, dt_max=1.0, mesh={})
 
 
 @pytest.mark.mpi

@@ -13,6 +13,7 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from geometry import GeometryError, create_mesh
+from scenes.schema import MESH_KEYS
 from studies import pareto
 
 from conftest import ROOT
@@ -153,22 +154,25 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
 
 
 def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
-    """docs/fidelity.md and the scene file state the errors of h4_q2 and graded_h4_q2 as the
-    errors of the DS10 8-10-16 fast and accurate presets: they must mesh the same dimensions
-    with the same fidelity and solver.  The reference levels and the order study mesh the graded
-    grid (1 mm zones in one element along the axis at refine 1); the first order study, now a
-    cross-check, keeps the ungraded grid it was measured on."""
+    """docs/fidelity.md and the scene files state the errors of graded_h4_q2_axial12 and
+    graded_h4_q2 as the errors of the DS10 8-10-16 fast and accurate presets: they must mesh the
+    same dimensions with the same fidelity and solver.  The baseline and h4_q2 keep the ungraded
+    fast grid of before, against which the graded presets are measured.  The reference levels and
+    the order study mesh the graded grid (1 mm zones in one element along the axis at refine 1);
+    the first order study, now a cross-check, keeps the ungraded grid it was measured on."""
     from fem.scene import load_scene
 
     fam = pareto.FAMILIES["bending_free"]
     scenes = {label: load_scene(path) for label, path, _, _ in pareto.jobs("bending_free", fam, tmp_path)}
     case = load_scene(fam.case)
-    for preset, point in (("fast", "h4_q2"), ("accurate", "graded_h4_q2")):
+    for preset, point in (("fast", "graded_h4_q2_axial12"), ("accurate", "graded_h4_q2")):
         assert case.fidelity(preset) == scenes[point].fidelity("point"), preset
         assert case.mesh_geometry(case.fidelity(preset)) == scenes[point].mesh_geometry(scenes[point].fidelity("point"))
         assert case.solver == scenes[point].solver, preset
-    graded = case.mesh_geometry(case.fidelity("accurate"))
-    assert graded["root_zone_mm"] == graded["tip_zone_mm"] == 1.0 and graded["zone_size_factor"] == 0.25
+    for preset, axial in (("fast", 3.0), ("accurate", 2.0)):
+        graded = case.mesh_geometry(case.fidelity(preset))
+        assert graded["root_zone_mm"] == graded["tip_zone_mm"] == 1.0 and graded["zone_size_factor"] == 0.25
+        assert graded["axial_size_factor"] == axial, preset
     for label in ("baseline", "h4_q2", "cross_bending_short_segment_r1", "cross_bending_short_segment_hex_r3"):
         dims = scenes[label].mesh_geometry(scenes[label].fidelity("point"))
         assert dims.get("root_zone_mm", 0.0) == 0.0 == dims.get("tip_zone_mm", 0.0), label
@@ -185,9 +189,11 @@ def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
     assert before.fidelity("point").newton_rtol == 0.0 and before.solver.jacobian_reuse_ratio == 0.2
 
 
-def test_the_presets_baseline_differs_from_each_bending_case_only_by_the_old_solver(tmp_path):
-    """make presets measures the solver change on all twelve bending cases: its baseline must be
-    the case with exactly the solver before the change (and the case must ship the new one)."""
+def test_the_presets_baseline_is_each_bending_case_with_the_fast_of_before(tmp_path):
+    """make presets measures the change of the fast preset on all twelve bending cases: its
+    baseline must be the case with exactly the fast of before, its ungraded grid (no zones, the
+    scene's 8 mm along) and its solver, as the ladder's baseline point has them (and the case must
+    ship the new ones)."""
     import dataclasses
 
     from scenes import load_scene
@@ -204,9 +210,26 @@ def test_the_presets_baseline_differs_from_each_bending_case_only_by_the_old_sol
         assert (shipped.solver.jacobian_reuse_ratio, shipped.solver.predictor) == (0.0, predictor), case
         assert shipped.fidelity("fast").newton_rtol == 1e-6, case
         assert (base.solver.jacobian_reuse_ratio, base.solver.predictor, base.solver.rtol) == (0.2, "secant", 1e-9)
-        assert base.fidelity("fast") == dataclasses.replace(shipped.fidelity("fast"), newton_rtol=0.0), case
+        ungraded = {**shipped.fidelity("fast").mesh, "root_zone_mm": 0.0, "tip_zone_mm": 0.0, "axial_size_factor": 2.0}
+        assert base.fidelity("fast") == dataclasses.replace(shipped.fidelity("fast"), newton_rtol=0.0,
+                                                            mesh=ungraded), case
+        assert shipped.mesh_geometry(shipped.fidelity("fast"))["root_zone_mm"] == 1.0, case
+        assert shipped.geometry["axial_size_factor"] == 2.0, case
         old = {k: getattr(base.solver, k) for k in ("jacobian_reuse_ratio", "predictor", "rtol")}
         assert base.solver == dataclasses.replace(shipped.solver, **old), case
+    fam = pareto.FAMILIES["bending_free"]
+    ladder = {label: scene for label, scene, _, _ in pareto.jobs("bending_free", fam, tmp_path)}
+    point = load_scene(ladder["baseline"])
+    path = tmp_path / "ds10_free_baseline.toml"
+    path.write_text(presets.baseline_text("bending/8-10-16_dragon_skin_10_free"))
+    base = load_scene(path)
+    dims, pdims = base.mesh_geometry(base.fidelity("fast")), point.mesh_geometry(point.fidelity("point"))
+    grid = ("root_zone_mm", "tip_zone_mm", "axial_size_factor")
+    assert [dims[k] for k in grid] == [pdims.get(k, 0.0) for k in grid] == [0.0, 0.0, 2.0]
+    def shape(d):
+        return {k: v for k, v in d.items() if k not in MESH_KEYS}
+    assert shape(dims) == shape(pdims)
+    assert base.fidelity("fast").mesh_size_mm == point.fidelity("point").mesh_size_mm and base.solver == point.solver
 
 
 def test_presets_compare_pairs_the_runs_of_a_case():
@@ -314,3 +337,4 @@ def test_the_cuff_families_baselines_are_the_shipped_default_and_models_a_b_borr
     ref = pareto.analyse("cuff_modelA", fam, rows)["reference"]
     assert ref["order_from"] == "cuff_periodic_h16" and ref["observed_order"] == pytest.approx(2.0, rel=1e-8)
     assert ref["extrapolated"] == pytest.approx(25.0, rel=1e-10) and ref["safety_factor"] == 3.0
+
