@@ -6,9 +6,9 @@ that fidelity's own meshing keys such as the bending presets' graded zones, so t
 at every H are one uniform grid family), assembles its tangent K and residual R at u = 0 with the load at T (the
 small-strain tangent plus the follower pressure's load stiffness: the conditioning a run's first
 Newton iteration meets), and solves K du = -R with the options a run of ``[solver] linear =
-SOLVER`` uses (``fem.petsc_options``; ``--petsc`` adds or overrides).  ``bddc`` (probe only, not a
-``[solver] linear`` choice) assembles the tangent as subdomain matrices (``fem.matis``) and solves it
-by FGMRES on BDDC, one subdomain per rank (``fem.matis.bddc_options``).  It writes one JSON record:
+SOLVER`` uses (``fem.petsc_options``; ``--petsc`` adds or overrides).  ``bddc`` assembles the tangent
+as subdomain matrices (``fem.matis``) and solves it by FGMRES on BDDC, one subdomain per rank
+(``fem.petsc_options.bddc_options``), as a run's Newton iterations do.  It writes one JSON record:
 DOFs, ranks, the assembly, set-up (factorization / multigrid hierarchy) and solve times, the
 Krylov iterations and reason, the true relative residual, the resident memory before the solver
 and at its peak (per rank and summed), and the energy du . R and ||du||, by which the solvers'
@@ -53,7 +53,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     from materials.resolve import resolve_material
 
     from .errors import SceneError
-    from .matis import assemble_matis, bddc_options, dof_coordinates
+    from .matis import assemble_matis, dof_coordinates
     from .newton import field_split, rigid_body_modes
     from .output import versions
     from .petsc_options import base_petsc_options
@@ -108,8 +108,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     rss_before = comm.allreduce(_rss_MiB()[0], op=MPI.SUM)
     prefix = "probe_"
     opts = PETSc.Options()
-    # BDDC is the probe's own path (fem.matis), not a [solver] linear choice of base_petsc_options.
-    options = {**bddc_options(), **spec.petsc} if solver == "bddc" else base_petsc_options(spec, mixed=mech.mixed)
+    options = base_petsc_options(spec, mixed=mech.mixed)
     options = {k: v for k, v in options.items() if not k.startswith("snes_")}
     for k, v in options.items():
         opts[prefix + k] = v

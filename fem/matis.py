@@ -1,4 +1,4 @@
-"""A tangent as PETSc's unassembled MATIS, for BDDC (``fem.linear_probe --solver bddc``).
+"""A tangent as PETSc's unassembled MATIS, for BDDC (``[solver] linear = "bddc"``, ``fem.linear_probe --solver bddc``).
 
 BDDC (balancing domain decomposition by constraints, ``-pc_type bddc``) needs each rank's
 *subdomain* matrix, not the assembled rows: K = sum_s R_s^T K_s R_s, with K_s the Neumann
@@ -18,8 +18,6 @@ local-to-global map takes as it is.  Two things differ from the assembled matrix
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 from dolfinx import fem, la
@@ -43,55 +41,91 @@ def _local_pattern(cell_dofs: np.ndarray, nl: int) -> tuple[np.ndarray, np.ndarr
     return np.cumsum(indptr).astype(PETSc.IntType), cols.astype(PETSc.IntType)
 
 
+class SubdomainTangent:
+    """The bilinear form ``a`` on V x V as a MATIS (module docstring), assembled again into the
+    same matrix at every call: one subdomain per rank, the dofs its owned cells touch, the
+    Dirichlet diagonal split over the subdomains.  What does not change between Newton
+    iterations (the patterns, the local-to-global maps, the restriction, the Dirichlet rows) is
+    built once; each ``assemble`` is dolfinx's assembly, one sub-matrix extraction and one
+    conversion into the subdomain matrix, reused in place."""
+
+    def __init__(self, a: fem.FormMetaClass, V: fem.FunctionSpace, bcs: list) -> None:
+        comm = V.mesh.comm
+        self.a, self.bcs = a, bcs
+        im, bs = V.dofmap.index_map, V.dofmap.index_map_bs
+        nl = im.size_local + im.num_ghosts
+        n, N = im.size_local * bs, im.size_global * bs
+        gidx = im.local_to_global(np.arange(nl, dtype=np.int32)).astype(PETSc.IntType)
+        # dolfinx assembles in its own local numbering (owned, then ghosts): a MATIS on that map
+        lg_all = PETSc.LGMap().create(gidx, bsize=bs, comm=comm)
+        self._all = PETSc.Mat().createIS([(n, N), (n, N)], lgmapr=lg_all, lgmapc=lg_all, comm=comm)
+        cell_dofs = _owned_cell_dofs(V)
+        indptr, indices = _local_pattern(cell_dofs, nl)
+        loc = PETSc.Mat().createBAIJ(size=(nl * bs, nl * bs), bsize=bs, csr=(indptr, indices), comm=PETSc.COMM_SELF)
+        loc.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        self._all.setISLocalMat(loc)
+        # the subdomain: the local block dofs an owned cell touches, and how many subdomains hold each
+        touched = np.zeros(nl, dtype=bool)
+        touched[cell_dofs.ravel()] = True
+        count = la.vector(im, 1)
+        count.array[:] = touched
+        count.scatter_reverse(la.ScatterMode.add)
+        count.scatter_forward()
+        multiplicity = count.array.copy()
+        keep = np.flatnonzero(touched).astype(PETSc.IntType)
+        self._keep = PETSc.IS().createBlock(bs, keep, comm=PETSc.COMM_SELF)
+        lg = PETSc.LGMap().create(gidx[keep], bsize=bs, comm=comm)
+        self.matrix = PETSc.Mat().createIS([(n, N), (n, N)], lgmapr=lg, lgmapc=lg, comm=comm)
+        # the Dirichlet rows of the subdomain and their share 1/m of the unit diagonal
+        new = -np.ones(nl, dtype=np.int64)
+        new[keep] = np.arange(keep.size)
+        rows, share = [], []
+        for bc in bcs:
+            dofs = bc.dof_indices()[0]  # unrolled local indices of V
+            blocks = dofs // bs
+            held = touched[blocks]
+            rows.extend(new[blocks[held]] * bs + dofs[held] % bs)
+            share.extend(1.0 / multiplicity[blocks[held]])
+        self._rows = np.asarray(rows, dtype=PETSc.IntType)
+        self._share = np.asarray(share, dtype=PETSc.ScalarType)
+        # the owned dofs' coordinates, for BDDC's corner selection (``PCSetCoordinates``)
+        self.coordinates = dof_coordinates(V)
+        self._sub: PETSc.Mat | None = None
+        self._aij: PETSc.Mat | None = None
+
+    def assemble(self) -> PETSc.Mat:
+        """Assemble ``a`` at the current coefficients into ``self.matrix`` (returned)."""
+        self._all.zeroEntries()
+        fpetsc.assemble_matrix(self._all, self.a, self.bcs)
+        self._all.assemble()
+        full = self._all.getISLocalMat()
+        # a fresh extraction: MatCreateSubMatrix_SeqBAIJ refuses to reuse its result ("Submatrix
+        # wrong size", PETSc 3.18)
+        if self._sub is not None:
+            self._sub.destroy()
+        self._sub = full.createSubMatrix(self._keep, self._keep)
+        self._all.restoreISLocalMat(full)
+        for row, value in zip(self._rows, self._share):  # 1/m on each of the m subdomains
+            self._sub.setValue(int(row), int(row), float(value), addv=PETSc.InsertMode.INSERT_VALUES)
+        self._sub.assemble()
+        # MUMPS factors the subdomain solves; it takes AIJ here (BAIJ failed in MatMatSolve, measured).
+        aij = self._sub.convert("seqaij")
+        if self._aij is None:
+            self._aij = aij
+            self.matrix.setISLocalMat(aij)
+        else:
+            # the values into the subdomain matrix BDDC already holds
+            local = self.matrix.getISLocalMat()
+            aij.copy(local, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+            self.matrix.restoreISLocalMat(local)
+            aij.destroy()
+        self.matrix.assemble()
+        return self.matrix
+
+
 def assemble_matis(a: fem.FormMetaClass, V: fem.FunctionSpace, bcs: list) -> PETSc.Mat:
-    """The bilinear form ``a`` on V x V as a MATIS (module docstring): one subdomain per rank,
-    the dofs its owned cells touch, the Dirichlet diagonal split over the subdomains."""
-    comm = V.mesh.comm
-    im, bs = V.dofmap.index_map, V.dofmap.index_map_bs
-    nl = im.size_local + im.num_ghosts
-    n, N = im.size_local * bs, im.size_global * bs
-    gidx = im.local_to_global(np.arange(nl, dtype=np.int32)).astype(PETSc.IntType)
-    # 1. Assemble in dolfinx's local numbering.
-    lg_all = PETSc.LGMap().create(gidx, bsize=bs, comm=comm)
-    A_all = PETSc.Mat().createIS([(n, N), (n, N)], lgmapr=lg_all, lgmapc=lg_all, comm=comm)
-    cell_dofs = _owned_cell_dofs(V)
-    indptr, indices = _local_pattern(cell_dofs, nl)
-    loc = PETSc.Mat().createBAIJ(size=(nl * bs, nl * bs), bsize=bs, csr=(indptr, indices), comm=PETSc.COMM_SELF)
-    loc.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
-    A_all.setISLocalMat(loc)
-    fpetsc.assemble_matrix(A_all, a, bcs)
-    A_all.assemble()
-    # 2. Restrict each subdomain to the dofs its owned cells touch.
-    touched = np.zeros(nl, dtype=bool)  # the local block dofs an owned cell touches
-    touched[cell_dofs.ravel()] = True
-    count = la.vector(im, 1)
-    count.array[:] = touched
-    count.scatter_reverse(la.ScatterMode.add)
-    count.scatter_forward()
-    multiplicity = count.array.copy()  # subdomains holding each local dof
-    keep = np.flatnonzero(touched).astype(PETSc.IntType)
-    lg = PETSc.LGMap().create(gidx[keep], bsize=bs, comm=comm)
-    A = PETSc.Mat().createIS([(n, N), (n, N)], lgmapr=lg, lgmapc=lg, comm=comm)
-    full = A_all.getISLocalMat()
-    block_is = PETSc.IS().createBlock(bs, keep, comm=PETSc.COMM_SELF)
-    sub = full.createSubMatrix(block_is, block_is)
-    A_all.restoreISLocalMat(full)
-    A_all.destroy()
-    # 3. The Dirichlet diagonal: 1/m on each of the m subdomains holding the dof.
-    new = -np.ones(nl, dtype=np.int64)
-    new[keep] = np.arange(keep.size)
-    for bc in bcs:
-        dofs = bc.dof_indices()[0]  # unrolled local indices of V
-        blocks = dofs // bs
-        held = touched[blocks]
-        for dof, block in zip(dofs[held], blocks[held]):
-            row = int(new[block] * bs + dof % bs)
-            sub.setValue(row, row, 1.0 / multiplicity[block], addv=PETSc.InsertMode.INSERT_VALUES)
-    sub.assemble()
-    # MUMPS factors the subdomain solves; it takes AIJ here (BAIJ failed in MatMatSolve, measured).
-    A.setISLocalMat(sub.convert("seqaij"))
-    A.assemble()
-    return A
+    """The bilinear form ``a`` on V x V as a MATIS, assembled once (``SubdomainTangent``)."""
+    return SubdomainTangent(a, V, bcs).assemble()
 
 
 def dof_coordinates(V: fem.FunctionSpace) -> np.ndarray:
@@ -99,26 +133,3 @@ def dof_coordinates(V: fem.FunctionSpace) -> np.ndarray:
     corner selection needs (``PCSetCoordinates``)."""
     owned = V.tabulate_dof_coordinates()[: V.dofmap.index_map.size_local]
     return np.repeat(owned, V.dofmap.index_map_bs, axis=0)
-
-
-def bddc_options() -> dict[str, Any]:
-    """BDDC as measured on the actuator and the tube (docs/cluster.md, "BDDC"):
-
-    - FGMRES: with GMRES the true residual stayed at 0.08-0.18 while GMRES reported convergence
-      (tube, 2 ranks), so the preconditioner is not a fixed linear operator here;
-    - corner selection from the dof coordinates, and face constraints: without them the floating
-      subdomains' Neumann problems were singular (no primal vertex was found on 4 ranks);
-    - MUMPS for the subdomain solves (PETSc's own LU broke down in MatMatSolve), not symmetric
-      (the follower pressure's load stiffness);
-    - deluxe scaling, the interface averaged by the neighbours' Schur complements instead of by
-      the multiplicity: the actuator at 4 mm took 22 / 36 / 54 iterations on 2 / 4 / 8
-      subdomains against 41 / 60 / 162 or none.  PETSc factors those Schur complements as
-      symmetric positive definite unless told otherwise (``sub_schurs_*``): on this tangent that
-      Cholesky hit a zero pivot, so they are factored by LU."""
-    return {"ksp_type": "fgmres", "ksp_gmres_restart": 300, "ksp_pc_side": "right",
-            "ksp_norm_type": "unpreconditioned", "ksp_rtol": 1e-8, "ksp_max_it": 300, "pc_type": "bddc",
-            "pc_bddc_symmetric": 0, "pc_bddc_corner_selection": 1, "pc_bddc_use_faces": 1,
-            "pc_bddc_dirichlet_pc_factor_mat_solver_type": "mumps",
-            "pc_bddc_neumann_pc_factor_mat_solver_type": "mumps",
-            "pc_bddc_use_deluxe_scaling": 1, "sub_schurs_symmetric": 0, "sub_schurs_hermitian": 0,
-            "sub_schurs_posdef": 0}

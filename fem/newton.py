@@ -26,6 +26,7 @@ from petsc4py import PETSc
 from scenes import SolverSpec
 
 from .errors import SceneError
+from .matis import SubdomainTangent
 from .petsc_options import available_memory_MiB, base_petsc_options, choose_linear, unused_petsc_options
 from .quadrature import points as quadrature_points
 
@@ -122,7 +123,16 @@ class NewtonSolver:
         self._cut_where = ""
         self.R = fem.form(R, jit_params=jit_params or {})
         self.dR = fem.form(dR, jit_params=jit_params or {})
-        self.A = fpetsc.create_matrix(self.dR)
+        self.subdomains: SubdomainTangent | None = None
+        if spec.linear == "bddc":
+            if fields:
+                raise SceneError("scene.solver.linear = 'bddc': the displacement formulation only (this scene's "
+                                 "fidelity is mixed; its tangent takes linear = 'gamg', a Schur-complement split)")
+            # BDDC's operator is the sum of the ranks' subdomain (Neumann) matrices (fem.matis)
+            self.subdomains = SubdomainTangent(self.dR, u.function_space, bcs)
+            self.A = self.subdomains.matrix
+        else:
+            self.A = fpetsc.create_matrix(self.dR)
         self.b = fpetsc.create_vector(self.R)
         self.x = self.u.vector.copy()
         # the owned Dirichlet dofs, and a work vector for (x - g) on them (_lifting_needed)
@@ -131,7 +141,8 @@ class NewtonSolver:
         self._bc_gap = self.x.duplicate()
         self.fields = fields or {}
         self._split: list[tuple[str, PETSc.IS]] = []
-        if spec.linear == "gamg" and not self.fields:
+        if spec.linear in ("gamg", "bddc") and not self.fields:
+            # GAMG coarsens with the rigid-body modes; BDDC builds its face constraints from them
             self.A.setNearNullSpace(rigid_body_modes(u.function_space))
         elif self.fields:
             self._split = field_split(self.fields, u.function_space)
@@ -145,6 +156,7 @@ class NewtonSolver:
     def reset(self) -> None:
         """A fresh SNES/KSP: after a failed step the factorization may hold garbage."""
         if self.snes is not None:
+            self._release_options(keep_bddc=False)
             self.snes.destroy()
         _SOLVER_COUNT[0] += 1
         # An explicit prefix: without one, options set for "the" solver are silently ignored.
@@ -168,6 +180,12 @@ class NewtonSolver:
             raise SceneError(f"scene.solver.petsc / --petsc: PETSc refused the solver options (error {exc.ierr}; "
                              f"types given: {bad})") from None
         ksp = snes.getKSP()
+        if ksp.getPC().getType() == "bddc":
+            if self.subdomains is None:
+                raise SceneError("scene.solver.petsc / --petsc pc_type=bddc: needs the subdomain matrices of "
+                                 "scene.solver.linear = 'bddc'")
+            # BDDC chooses its primal corners from the dof coordinates
+            ksp.getPC().setCoordinates(self.subdomains.coordinates)
         if ksp.getPC().getType() == "fieldsplit":
             if not self._split:
                 raise SceneError("scene.solver.petsc / --petsc pc_type=fieldsplit: needs the mixed formulation "
@@ -191,10 +209,13 @@ class NewtonSolver:
         self.snes = snes
         self.prefix = prefix
 
-    def _release_options(self) -> None:
+    def _release_options(self, keep_bddc: bool = True) -> None:
         """The options database holds at most 512 entries.  Ours are read by SNES/KSP/PC at
         setFromOptions and by MUMPS at its first factorization, so after the first solve of a
-        fresh SNES they can go."""
+        fresh SNES they can go.  BDDC's stay until the solver is rebuilt (``keep_bddc``): PCBDDC
+        sets its subdomain solvers up again from the database at every new tangent (measured:
+        without them the second load step's Schur complements were factored by Cholesky, the
+        default, and hit a zero pivot)."""
         opts = PETSc.Options()
         if self._pending_options and self._later_options:
             for k in unused_petsc_options(self.prefix, self._later_options):
@@ -202,6 +223,8 @@ class NewtonSolver:
                     print(f"warning: scene.solver.petsc / --petsc {k}: PETSc did not read it in the first solve "
                           "(an unknown key?)", flush=True)
             self._later_options, self._later_checked = [], True
+        if keep_bddc and self.subdomains is not None:
+            return
         for key in self._pending_options:
             opts.delValue(key)
         self._pending_options = []
@@ -293,9 +316,17 @@ class NewtonSolver:
             return
         t0 = time.perf_counter()
         self._sync(x)
-        A.zeroEntries()
-        fpetsc.assemble_matrix(A, self.dR, self.bcs)
-        A.assemble()
+        if self.subdomains is not None:
+            self.subdomains.assemble()  # into A, the same MATIS
+            if self.snes is not None:  # also for the bordered solves, which call this without a SNES
+                # PCBDDC frees the coordinates once it has chosen its corners; without them the
+                # next set-up finds no primal vertex (measured: 4 subdomains, 28 FGMRES iterations on
+                # the first tangent, no convergence in 300 on the same tangent set up again)
+                self.snes.getKSP().getPC().setCoordinates(self.subdomains.coordinates)
+        else:
+            A.zeroEntries()
+            fpetsc.assemble_matrix(A, self.dR, self.bcs)
+            A.assemble()
         self.timers["assemble_s"] += time.perf_counter() - t0
 
     def tangent_predict(self) -> bool:

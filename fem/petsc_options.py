@@ -32,6 +32,29 @@ def gamg_options(prefix: str = "", threshold: float = 0.05) -> dict[str, Any]:
     return {prefix + k: v for k, v in opts.items()}
 
 
+def bddc_options() -> dict[str, Any]:
+    """BDDC as measured on the actuator and the tube (docs/cluster.md, "BDDC"):
+
+    - FGMRES: with GMRES the true residual stayed at 0.08-0.18 while GMRES reported convergence
+      (tube, 2 ranks), so the preconditioner is not a fixed linear operator here;
+    - corner selection from the dof coordinates, and face constraints: without them the floating
+      subdomains' Neumann problems were singular (no primal vertex was found on 4 ranks);
+    - MUMPS for the subdomain solves (PETSc's own LU broke down in MatMatSolve), not symmetric
+      (the follower pressure's load stiffness);
+    - deluxe scaling, the interface averaged by the neighbours' Schur complements instead of by
+      the multiplicity: the actuator at 4 mm took 22 / 36 / 54 iterations on 2 / 4 / 8
+      subdomains against 41 / 60 / 162 or none.  PETSc factors those Schur complements as
+      symmetric positive definite unless told otherwise (``sub_schurs_*``): on this tangent that
+      Cholesky hit a zero pivot, so they are factored by LU."""
+    return {"ksp_type": "fgmres", "ksp_gmres_restart": 300, "ksp_pc_side": "right",
+            "ksp_norm_type": "unpreconditioned", "ksp_rtol": 1e-8, "ksp_max_it": 300, "pc_type": "bddc",
+            "pc_bddc_symmetric": 0, "pc_bddc_corner_selection": 1, "pc_bddc_use_faces": 1,
+            "pc_bddc_dirichlet_pc_factor_mat_solver_type": "mumps",
+            "pc_bddc_neumann_pc_factor_mat_solver_type": "mumps",
+            "pc_bddc_use_deluxe_scaling": 1, "sub_schurs_symmetric": 0, "sub_schurs_hermitian": 0,
+            "sub_schurs_posdef": 0}
+
+
 def base_petsc_options(spec: SolverSpec, mixed: bool = False) -> dict[str, Any]:
     """The deliberate defaults; the scene's [solver.petsc] table overrides any of them.
     ``mixed``: the tangent of the mixed (u, p) formulation, fields named u and p."""
@@ -58,6 +81,9 @@ def base_petsc_options(spec: SolverSpec, mixed: bool = False) -> dict[str, Any]:
         opts.update({"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
                      # Extra MUMPS workspace (percent): large 3D P2 factors overflow the default estimate.
                      "mat_mumps_icntl_14": 80})
+    elif spec.linear == "bddc":
+        # FGMRES on BDDC over the subdomain matrices of fem.matis (the displacement formulation)
+        opts.update(bddc_options())
     elif not mixed:
         # The follower-pressure tangent is not symmetric: GMRES, not CG, right-preconditioned so
         # that ksp_rtol bounds the true residual (left: 1.3e-6 true at 1e-8, measured).

@@ -187,8 +187,17 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
     if default_fid not in fidelities:
         fail("scene.scene.fidelity", f"'{default_fid}' is not a defined fidelity ({', '.join(fidelities)})")
     solver = build_table("scene.solver", SolverSpec, data.get("solver", {}))
-    if solver.linear not in ("mumps", "gamg", "auto"):
-        fail("scene.solver.linear", f"'{solver.linear}' must be 'mumps', 'gamg' or 'auto'")
+    if solver.linear not in ("mumps", "gamg", "auto", "bddc"):
+        fail("scene.solver.linear", f"'{solver.linear}' must be 'mumps', 'gamg', 'bddc' or 'auto'")
+    if solver.linear == "bddc":  # its subdomain matrices are of the displacement tangent (fem.matis)
+        for k, f in fidelities.items():
+            if f.formulation == "mixed":
+                fail(f"scene.fidelity.{k}.formulation", "'mixed' with scene.solver.linear = 'bddc': BDDC is for the "
+                     "displacement formulation; the mixed tangent takes 'mumps' or 'gamg'")
+        for k, m in materials.items():
+            if m.formulation == "mixed":
+                fail(f"scene.materials.{k}.formulation", "'mixed' with scene.solver.linear = 'bddc': BDDC is for the "
+                     "displacement formulation; the mixed tangent takes 'mumps' or 'gamg'")
     if solver.line_search not in ("basic", "bt", "cp", "l2"):
         fail("scene.solver.line_search", f"'{solver.line_search}' must be one of basic, bt, cp, l2")
     if solver.max_it < 1:

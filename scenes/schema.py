@@ -218,6 +218,9 @@ class QoISpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
+    # The linear solve of each Newton iteration (fem.petsc_options): "mumps" (LU), "gamg" (GMRES on
+    # smoothed-aggregation AMG), "bddc" (FGMRES on BDDC over one subdomain per rank, fem.matis; the
+    # displacement formulation only) or "auto" (MUMPS while its projected memory fits, GAMG beyond).
     linear: str = "mumps"
     rtol: float = 1e-9
     atol: float = 1e-9

@@ -5,7 +5,7 @@ GAMG stalls on the bending actuator and the cuff chamber (``studies/gamg_diagnos
 near-incompressibility and the fiber families make low-energy modes that locally rigid
 aggregates do not represent.  BDDC builds its coarse space from the subdomains instead (each
 rank's Neumann matrix, ``fem.matis``; primal corners, edges and faces with the rigid-body modes,
-``fem.matis.bddc_options``).  Each row is one tangent solve (``fem.linear_probe --solver bddc``,
+``fem.petsc_options.bddc_options``).  Each row is one tangent solve (``fem.linear_probe --solver bddc``,
 u = 0, t = 0.05), one subdomain per rank, FGMRES to 1e-8 of the true residual, limit 300;
 ranks above the 2 cores are oversubscribed (counts, not times, are the point there).  The
 actuator at 4 mm is repeated: the mesh partition, and with it the subdomains, differs between

@@ -237,6 +237,16 @@ SOLVER = {
     "petsc_jacobi_preonly": (tube(lambda t: t), ["--petsc", "pc_type=jacobi"],
                              "--petsc pc_type=jacobi: with ksp_type=preonly"),
     "petsc_no_value": (tube(lambda t: t), ["--petsc", "ksp_type"], "--petsc 'ksp_type': expected KEY=VALUE"),
+    "bddc_on_the_mixed_formulation": (
+        tube(lambda t: t.replace("[fidelity.fast]", '[fidelity.fast]\nformulation = "mixed"', 1)
+             + '\n[solver]\nlinear = "bddc"\n'), [],
+        "scene.fidelity.fast.formulation: 'mixed' with scene.solver.linear = 'bddc'"),
+    "bddc_on_a_mixed_region": (
+        tube(lambda t: t.replace("[materials.wall]", '[materials.wall]\nformulation = "mixed"', 1)
+             + '\n[solver]\nlinear = "bddc"\n'), [],
+        "scene.materials.wall.formulation: 'mixed' with scene.solver.linear = 'bddc'"),
+    "petsc_bddc_without_subdomains": (tube(lambda t: t), ["--petsc", "pc_type=bddc", "--petsc", "ksp_type=fgmres"],
+                                      "--petsc pc_type=bddc: needs the subdomain matrices"),
 }
 
 

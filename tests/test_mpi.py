@@ -226,3 +226,37 @@ def test_skin_pressure_one_and_two_ranks_agree(tmp_path):
     assert len(fields[1]) == len(fields[2]) > 20  # 42 facets at 16 mm
     for a, b in zip(fields[1], fields[2]):
         assert a[:3] == b[:3] and a[3] == pytest.approx(b[3], rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.mpi
+@pytest.mark.slow
+def test_bddc_newton_agrees_over_ranks_and_with_mumps(tmp_path):
+    """The bending actuator (fast, the first two load steps, 18 Newton iterations) with [solver]
+    linear = "bddc" on 1, 2, 4 and 8 ranks, one subdomain per rank: every tip angle agrees with
+    MUMPS's to 1e-6.  Each Newton iteration sets BDDC up again on the new tangent; before the
+    corner coordinates were handed to it again at each set-up, the second tangent on 4
+    subdomains did not converge in 300 FGMRES iterations.  Measured: 1 / 30 / 45 FGMRES
+    iterations per Newton iteration on 1 / 4 / 8 subdomains (one subdomain is an exact solve)."""
+    case = ROOT / "cases" / "bending" / "8-10-16_dragon_skin_10_free.toml"
+    scenes = {}
+    for linear in ("mumps", "bddc"):
+        scenes[linear] = tmp_path / f"{linear}.toml"
+        scenes[linear].write_text(f'[scene]\nextends = "{case}"\nname = "short_{linear}"\n'
+                                  f'[solver]\nlinear = "{linear}"\n[[stop]]\nqoi = "tip_angle_deg"\nabove = 5.0\n')
+
+    def steps(linear, ranks):
+        out = tmp_path / f"{linear}{ranks}"
+        proc = cli("run", str(scenes[linear]), "--out", str(out), "--no-render", "--no-fields", "--quiet", ranks=ranks)
+        assert proc.returncode == 0, proc.stderr
+        return json.loads((out / "history.json").read_text())["steps"]
+
+    mumps = steps("mumps", 2)
+    assert len(mumps) == 2
+    for ranks in (1, 2, 4, 8):
+        run = steps("bddc", ranks)
+        assert len(run) == len(mumps), ranks
+        for a, b in zip(run, mumps):
+            assert a["tip_angle_deg"] == pytest.approx(b["tip_angle_deg"], rel=1e-6), ranks
+        newton = sum(s["newton_iterations"] for s in run)
+        krylov = sum(s["linear_iterations"] for s in run)
+        assert (krylov == newton) if ranks == 1 else (newton < krylov <= 80 * newton), (ranks, newton, krylov)

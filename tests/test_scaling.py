@@ -158,3 +158,43 @@ def test_quick_bddc_study_writes_its_record(tmp_path):
     (rec,) = json.loads((out / "bddc.json").read_text())
     assert rec["dofs"] == 5772 and rec["converged"] and rec["energy_diff_vs_mumps_rel"] < 1e-6
     assert "| tube | 1.6 | 5,772 | 2 | 1 |" in (out / "bddc.md").read_text()
+
+
+def test_subdomain_tangent_reassembles_the_tangent_at_each_new_state():
+    """``SubdomainTangent.assemble`` fills the same MATIS again at every Newton iteration: after the
+    state moves, K x on it equals the freshly assembled AIJ tangent's at that state (1 rank), so no
+    value of an earlier state survives the reuse of its patterns and matrices."""
+    import numpy as np
+    from dolfinx import fem
+    from dolfinx.fem import petsc as fpetsc
+
+    from fem.matis import SubdomainTangent
+    from fem.problem import build_mechanics
+    from geometry import create_mesh
+
+    from helpers import variant
+
+    scene = variant("tube_neohooke", mesh_size_mm=5.0)
+    fid = scene.fidelity(None)
+    mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, fid.geometry_order)
+    mech = build_mechanics(scene, fid, mesh, ct, ft, tags)
+    mech.set_load(0.7)
+    dR = fem.form(mech.dR)
+    tangent = SubdomainTangent(dR, mech.u.function_space, mech.bcs)
+    A = tangent.matrix
+    products = []
+    for amp in (0.0, 0.08, 0.15):
+        mech.u.interpolate(lambda x, a=amp: np.stack([a * x[0] + 0.02 * x[1], a * x[1], 0.01 * x[2]]))
+        mech.u.x.scatter_forward()
+        assert tangent.assemble() is A
+        K = fpetsc.assemble_matrix(dR, mech.bcs)
+        K.assemble()
+        x = K.createVecRight()
+        x.setArray(np.linspace(-1.0, 1.0, x.getLocalSize()))
+        y_is, y = K.createVecLeft(), K.createVecLeft()
+        A.mult(x, y_is)
+        K.mult(x, y)
+        products.append(y.norm())
+        y_is.axpy(-1.0, y)
+        assert y_is.norm() <= 1e-12 * y.norm(), amp
+    assert abs(products[2] - products[0]) > 1e-3 * products[0]  # the states' tangents differ
