@@ -26,11 +26,14 @@ from studies.scaling import probe
 TUBE = ("tube", "cases/tube_neohooke.toml")
 ACTUATOR = ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml")
 CUFF = ("cuff_chamber", "cases/cuff/base_cycle.toml")
-# (family, scene, mesh size mm, ranks, repeats): 2 / 4 / 8 subdomains, and a finer mesh on 2 / 4.
+# (family, scene, mesh size mm, ranks, repeats): 2 / 4 / 8 subdomains, a finer mesh on 2 / 4, and the
+# size series on 2 (to 2e5 DOFs: where BDDC would overtake MUMPS on this machine, if it did).
 ROWS: list[tuple[str, str, float, int, int]] = (
     [(*TUBE, 1.6, n, 1) for n in (2, 4, 8)]
     + [(*ACTUATOR, 4.0, n, r) for n, r in ((2, 3), (4, 3), (8, 2))] + [(*ACTUATOR, 2.0, n, 1) for n in (2, 4)]
-    + [(*CUFF, 8.0, n, 1) for n in (2, 4, 8)] + [(*CUFF, 4.0, n, 1) for n in (2, 4)])
+    + [(*ACTUATOR, h, 2, 1) for h in (1.4, 1.0)]
+    + [(*CUFF, 8.0, n, 1) for n in (2, 4, 8)] + [(*CUFF, 4.0, n, 1) for n in (2, 4)]
+    + [(*CUFF, h, 2, 1) for h in (2.0, 1.2)])
 QUICK = [(*TUBE, 1.6, 2, 1)]
 KEYS = ("dofs", "ranks", "krylov_iterations", "converged", "residual_rel", "energy_Nmm", "setup_s", "solve_s",
         "linear_s", "solver_KiB_per_dof", "matis_vs_aij_rel")
@@ -60,24 +63,32 @@ def run(rows: list[tuple[str, str, float, int, int]], out: Path) -> list[dict]:
     return recs
 
 
+def _pair(r: dict) -> str:
+    """The time ratio and the memory per DOF against MUMPS, for a row on 2 ranks (MUMPS's ranks)."""
+    m_s, m_kib = r.get("mumps_linear_s_np2"), r.get("mumps_KiB_per_dof_np2")
+    if r["ranks"] != 2 or not m_s or m_kib is None:
+        return "- | -"
+    return f"{r['linear_s'] / m_s:.2f} | {r['solver_KiB_per_dof']:.1f} / {m_kib:.1f}"
+
+
 def table(recs: list[dict]) -> str:
     lines = ["# BDDC on the thin-layer tangents (results/scaling)", "",
              "One tangent solve per row (u = 0, t = 0.05), one subdomain per rank, FGMRES to 1e-8 of the true "
              "residual, limit 300.  Ranks above 2 share the 2 cores: their times are not speeds.  MUMPS: the same "
              "tangent on 2 ranks.", "",
              "| family | h mm | DOFs | ranks | run | BDDC its | residual | energy vs MUMPS | BDDC s "
-             "| MUMPS s (2 ranks) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| MUMPS s (2 ranks) | BDDC / MUMPS (2 ranks) | KiB/DOF BDDC / MUMPS (2 ranks) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in recs:
         if "error" in r:
             lines.append(f"| {r['family']} | {r['mesh_size_mm']:g} | | {r['ranks']} | {r['repeat']} | "
-                         f"failed: {r['error']} | | | | |")
+                         f"failed: {r['error']} | | | | | | |")
             continue
         its = f"{r['krylov_iterations']}" + ("" if r["converged"] else ", not converged")
         e = r.get("energy_diff_vs_mumps_rel")
         lines.append(f"| {r['family']} | {r['mesh_size_mm']:g} | {r['dofs']:,} | {r['ranks']} | {r['repeat']} "
                      f"| {its} | {r['residual_rel']:.1e} | " + (f"{e:.1e}" if e is not None else "-")
-                     + f" | {r['linear_s']:.2f} | {r['mumps_linear_s_np2']} |")
+                     + f" | {r['linear_s']:.2f} | {r['mumps_linear_s_np2']} | " + _pair(r) + " |")
     return "\n".join(lines) + "\n"
 
 
