@@ -126,8 +126,9 @@ class NewtonSolver:
         self.subdomains: SubdomainTangent | None = None
         if spec.linear == "bddc":
             if fields:
-                raise SceneError("scene.solver.linear = 'bddc': the displacement formulation only (this scene's "
-                                 "fidelity is mixed; its tangent takes linear = 'gamg', a Schur-complement split)")
+                # the scene reader refuses this (scenes/load.py); a scene built in code is not read
+                raise SceneError("scene.solver.linear = 'bddc': the displacement formulation only (this unknown "
+                                 "is mixed; its tangent takes linear = 'mumps' or 'gamg')")
             # BDDC's operator is the sum of the ranks' subdomain (Neumann) matrices (fem.matis)
             self.subdomains = SubdomainTangent(self.dR, u.function_space, bcs)
             self.A = self.subdomains.matrix

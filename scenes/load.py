@@ -190,14 +190,12 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
     if solver.linear not in ("mumps", "gamg", "auto", "bddc"):
         fail("scene.solver.linear", f"'{solver.linear}' must be 'mumps', 'gamg', 'bddc' or 'auto'")
     if solver.linear == "bddc":  # its subdomain matrices are of the displacement tangent (fem.matis)
-        for k, f in fidelities.items():
-            if f.formulation == "mixed":
-                fail(f"scene.fidelity.{k}.formulation", "'mixed' with scene.solver.linear = 'bddc': BDDC is for the "
-                     "displacement formulation; the mixed tangent takes 'mumps' or 'gamg'")
-        for k, m in materials.items():
-            if m.formulation == "mixed":
-                fail(f"scene.materials.{k}.formulation", "'mixed' with scene.solver.linear = 'bddc': BDDC is for the "
-                     "displacement formulation; the mixed tangent takes 'mumps' or 'gamg'")
+        tables = (("fidelity", fidelities), ("materials", materials))
+        mixed = [f"scene.{table}.{k}.formulation" for table, specs in tables
+                 for k, spec in specs.items() if spec.formulation == "mixed"]
+        if mixed:
+            fail(mixed[0], "'mixed' with scene.solver.linear = 'bddc': BDDC is for the displacement formulation; "
+                 "the mixed tangent takes 'mumps' or 'gamg'")
     if solver.line_search not in ("basic", "bt", "cp", "l2"):
         fail("scene.solver.line_search", f"'{solver.line_search}' must be one of basic, bt, cp, l2")
     if solver.max_it < 1:
