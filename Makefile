@@ -111,7 +111,8 @@ strategies: setup
 # the crossover, memory per DOF and the projections to a converged cuff and a 1e7-DOF actuator:
 # results/scaling/ (about 8 min; docs/cluster.md).  Then which physics keeps GAMG from converging on
 # the actuator and the cuff (fibers, kappa/mu, the coarse space): gamg_diagnosis.md (about 4 min).
-# Then BDDC on those tangents against subdomains and mesh size, and against MUMPS to 2e5 DOFs: bddc.md (about 7 min).
+# Then BDDC on those tangents against subdomains and mesh size, and against MUMPS to 2e5 DOFs, and both
+# solvers' memory against ranks (the fits linear = "auto" projects with): bddc.md (about 9 min).
 scaling: setup
 	$(PYTHON) -m studies.scaling --np $(NP)
 	$(PYTHON) -m studies.gamg_diagnosis --np $(NP)

@@ -15,6 +15,13 @@ scene=${1:?usage: sbatch cluster/scene.sbatch SCENE.toml [FIDELITY]}
 fidelity=${2:-fast}
 cd "${SLURM_SUBMIT_DIR:-.}"
 export OMP_NUM_THREADS=1  # one thread per rank: MUMPS' BLAS must not oversubscribe the cores
+# [solver] linear = "auto" chooses by the memory of the job's nodes; /proc/meminfo shows the whole
+# node, so hand it the job's share (Slurm's MB are MiB; the first node's CPUs stand for every node's)
+if [[ -n "${SLURM_MEM_PER_NODE:-}" ]]; then
+  export SPA_NODE_MEMORY_MIB=$SLURM_MEM_PER_NODE
+elif [[ -n "${SLURM_MEM_PER_CPU:-}" && -n "${SLURM_CPUS_ON_NODE:-}" ]]; then
+  export SPA_NODE_MEMORY_MIB=$((SLURM_MEM_PER_CPU * SLURM_CPUS_ON_NODE))
+fi
 args=(run "$scene" --fidelity "$fidelity" --no-render)
 if [[ -n "${OUT:-}" ]]; then args+=(--out "$OUT"); fi
 srun .venv/bin/python -m fem "${args[@]}"

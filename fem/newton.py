@@ -107,10 +107,11 @@ class NewtonSolver:
         ({'u': ..., 'p': ...}, ``Mechanics.field_dofs``); the iterative path then splits by them."""
         self.comm = u.function_space.mesh.comm
         self.linear_choice = ""
-        if spec.linear == "auto":  # by size: MUMPS while its memory fits (fem.petsc_options.choose_linear)
+        if spec.linear == "auto":  # by memory: MUMPS while it fits, then BDDC, GAMG (fem.petsc_options.choose_linear)
             V = u.function_space
             dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
-            linear, self.linear_choice = choose_linear(dofs, available_memory_MiB(self.comm))
+            linear, self.linear_choice = choose_linear(dofs, available_memory_MiB(self.comm), ranks=self.comm.size,
+                                                       mixed=bool(fields))
             spec = dataclasses.replace(spec, linear=linear)
             if self.comm.rank == 0:
                 print(self.linear_choice, flush=True)

@@ -11,6 +11,8 @@ from petsc4py import PETSc
 
 from scenes import SolverSpec
 
+from .errors import SceneError
+
 KRYLOV: dict[str, Any] = {"ksp_type": "gmres", "ksp_pc_side": "right", "ksp_rtol": 1e-8, "ksp_max_it": 300,
                           "ksp_gmres_restart": 300}
 
@@ -102,39 +104,74 @@ def base_petsc_options(spec: SolverSpec, mixed: bool = False) -> dict[str, Any]:
     return opts
 
 
-# MUMPS's memory (factor and workspace, summed over the ranks) against DOFs, measured by
-# ``make scaling`` on the P2 bending actuator (2 ranks, fitted on 22,899-80,487 DOFs): MiB =
-# c N^p, results/scaling/projection.json, fits.bending.  At 632,271 DOFs it gives 13.0 GiB; the
-# tube measured 13.9 GiB there.
-MUMPS_MEMORY_FIT = (3.71e-3, 1.13)
+# The solvers' memory (factors, workspace, BDDC's Schur complements; the resident growth of the
+# solve, summed over the ranks) against DOFs N and ranks p, MiB = c N^a p^b, fitted by ``make
+# scaling`` on the P2 bending actuator at 80,487 and 201,255 DOFs on 2, 4 and 8 ranks
+# (studies/bddc_study.py, results/scaling/bddc_memory.json; residuals within 4 % for MUMPS, 2 % for
+# BDDC; a second invocation gave MUMPS p^0.35, BDDC the same to 1 %).  MUMPS's sum grows with the
+# ranks (each holds its own fronts' workspace); BDDC's hardly (its subdomain LUs shrink as its deluxe
+# interface blocks grow), and it grows faster with N (dense face Schur complements).  Beyond 8
+# ranks and 2e5 DOFs both are extrapolations.
+MEMORY_FITS = {"mumps": (6.44e-4, 1.284, 0.243), "bddc": (3.29e-4, 1.374, 0.053)}
 AUTO_MEMORY_FRACTION = 0.8  # of the memory the nodes have available when the run starts
 
 
-def mumps_memory_MiB(dofs: int) -> float:
-    c, p = MUMPS_MEMORY_FIT
-    return c * dofs**p
+def solver_memory_MiB(solver: str, dofs: int, ranks: int) -> float:
+    """The fitted memory of ``solver`` ("mumps" or "bddc") for ``dofs`` on ``ranks``, summed."""
+    c, a, b = MEMORY_FITS[solver]
+    return c * dofs**a * ranks**b
 
 
-def choose_linear(dofs: int, available_MiB: float) -> tuple[str, str]:
+def mumps_memory_MiB(dofs: int, ranks: int = 2) -> float:
+    return solver_memory_MiB("mumps", dofs, ranks)
+
+
+def choose_linear(dofs: int, available_MiB: float, ranks: int = 2, mixed: bool = False) -> tuple[str, str]:
     """``[solver] linear = "auto"``: MUMPS while its projected memory fits in 80 % of what the
-    nodes have available, GAMG beyond.  Not by speed: measured by ``make scaling``, GAMG does not
-    converge on the thin-layer scenes (the actuator, the cuff) at any size, and on the
-    homogeneous tube it is faster only above about 9.5e5 DOFs (fitted, docs/cluster.md); MUMPS's memory is
-    the limit that ends a run, GAMG's cost only slows it.  Returns (solver, reason)."""
-    need = mumps_memory_MiB(dofs)
+    nodes have available; beyond it BDDC (one subdomain per rank, the displacement formulation on
+    2 or more ranks) if its projected memory fits; GAMG otherwise.  Not by speed: measured by
+    ``make scaling`` on 2 ranks BDDC is 2-3.4x slower than MUMPS at every size to 2.3e5 DOFs, and
+    GAMG does not converge on the thin-layer scenes (the actuator, the cuff) at any size; on the
+    homogeneous tube GAMG is faster only above about 9.5e5 DOFs (fitted, docs/cluster.md).
+    MUMPS's memory is the limit that ends a run.  By the fits BDDC needs less than MUMPS only on
+    many ranks (above about 20 at 1e6 DOFs, 60 at 1e7).  Returns (solver, reason)."""
     limit = AUTO_MEMORY_FRACTION * available_MiB
+    need = solver_memory_MiB("mumps", dofs, ranks)
     if need <= limit:
         return "mumps", f"auto: MUMPS, its projected {need / 1024:.1f} GiB fits in {limit / 1024:.1f} GiB"
-    return "gamg", f"auto: GAMG, MUMPS would need about {need / 1024:.1f} GiB of the {limit / 1024:.1f} GiB available"
+    why = f"MUMPS would need about {need / 1024:.1f} GiB of the {limit / 1024:.1f} GiB available"
+    if not mixed and ranks >= 2:
+        bddc = solver_memory_MiB("bddc", dofs, ranks)
+        if bddc <= limit:
+            return "bddc", f"auto: BDDC on {ranks} subdomains ({bddc / 1024:.1f} GiB projected), {why}"
+        why += f", BDDC about {bddc / 1024:.1f} GiB"
+    return "gamg", f"auto: GAMG, {why}"
+
+
+NODE_MEMORY_ENV = "SPA_NODE_MEMORY_MIB"
 
 
 def available_memory_MiB(comm) -> float:
-    """MemAvailable summed over the nodes of ``comm`` (each node counted once)."""
+    """MemAvailable summed over the nodes of ``comm`` (each node counted once).  The environment
+    variable SPA_NODE_MEMORY_MIB, if set, replaces each node's MemAvailable: a job's share of a
+    node under a scheduler (Slurm's --mem, a cgroup limit), which /proc/meminfo does not show."""
+    import os
+
     from mpi4py import MPI
 
+    given = os.environ.get(NODE_MEMORY_ENV, "")
+    if given:
+        try:
+            per_node = float(given)
+        except ValueError:
+            per_node = -1.0
+        if not per_node > 0:
+            raise SceneError(f"{NODE_MEMORY_ENV}={given!r}: must be a memory in MiB > 0")
     node = comm.Split_type(MPI.COMM_TYPE_SHARED)
     mine = 0.0
-    if node.rank == 0:
+    if node.rank == 0 and given:
+        mine = per_node
+    elif node.rank == 0:
         try:
             with open("/proc/meminfo") as fh:
                 mine = next(float(line.split()[1]) / 1024 for line in fh if line.startswith("MemAvailable:"))

@@ -220,7 +220,8 @@ class QoISpec:
 class SolverSpec:
     # The linear solve of each Newton iteration (fem.petsc_options): "mumps" (LU), "gamg" (GMRES on
     # smoothed-aggregation AMG), "bddc" (FGMRES on BDDC over one subdomain per rank, fem.matis; the
-    # displacement formulation only) or "auto" (MUMPS while its projected memory fits, GAMG beyond).
+    # displacement formulation only) or "auto" (by projected memory: MUMPS while it fits, then BDDC
+    # where only BDDC's fits, GAMG beyond; fem.petsc_options.choose_linear).
     linear: str = "mumps"
     rtol: float = 1e-9
     atol: float = 1e-9

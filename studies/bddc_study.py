@@ -10,16 +10,22 @@ u = 0, t = 0.05), one subdomain per rank, FGMRES to 1e-8 of the true residual, l
 ranks above the 2 cores are oversubscribed (counts, not times, are the point there).  The
 actuator at 4 mm is repeated: the mesh partition, and with it the subdomains, differs between
 runs.  Every converged row's energy du . R is compared with MUMPS's on the same tangent.
-Files: ``results/scaling/bddc.json`` and ``bddc.md``.  ``--quick``: the tube at 1.6 mm on 2
-ranks (the pipeline's test).
+Then the memory series: both solvers on the actuator at 1.4 and 1 mm on 2, 4 and 8 ranks, and
+the fit MiB = c N^a p^b of each (the memory ``linear = "auto"`` projects,
+``fem.petsc_options.MEMORY_FITS``).  Memory, unlike time, is measured on oversubscribed ranks too.
+Files: ``results/scaling/bddc.json``, ``bddc_memory.json`` and ``bddc.md``.  ``--quick``: the tube
+at 1.6 mm on 2 ranks, and its memory series at 2.4 / 1.6 mm on 2 / 4 ranks (the pipeline's test).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from studies.scaling import probe
 
@@ -35,12 +41,15 @@ ROWS: list[tuple[str, str, float, int, int]] = (
     + [(*CUFF, 8.0, n, 1) for n in (2, 4, 8)] + [(*CUFF, 4.0, n, 1) for n in (2, 4)]
     + [(*CUFF, h, 2, 1) for h in (2.0, 1.2)])
 QUICK = [(*TUBE, 1.6, 2, 1)]
+# (scene, mesh sizes, ranks) of the memory series; the quick one has as many points as the fit has parameters
+MEMORY = (ACTUATOR[1], (1.4, 1.0), (2, 4, 8))
+QUICK_MEMORY = (TUBE[1], (2.4, 1.6), (2, 4))
 KEYS = ("dofs", "ranks", "krylov_iterations", "converged", "residual_rel", "energy_Nmm", "setup_s", "solve_s",
-        "linear_s", "solver_KiB_per_dof", "matis_vs_aij_rel")
+        "linear_s", "solver_KiB_per_dof", "solver_MiB_sum", "rss_peak_MiB_max_rank", "matis_vs_aij_rel")
 
 
-def run(rows: list[tuple[str, str, float, int, int]], out: Path) -> list[dict]:
-    mumps: dict[tuple[str, float], dict] = {}
+def run(rows: list[tuple[str, str, float, int, int]], out: Path, mumps: dict) -> list[dict]:
+    """``mumps``: the MUMPS records on 2 ranks by (scene, h), filled here and read again by the memory series."""
     recs = []
     for family, scene, h, ranks, repeats in rows:
         if (scene, h) not in mumps:
@@ -61,6 +70,63 @@ def run(rows: list[tuple[str, str, float, int, int]], out: Path) -> list[dict]:
                                                       "residual_rel", "error")}), flush=True)
             recs.append(rec)
     return recs
+
+
+def fit_memory(recs: list[dict]) -> dict | None:
+    """MiB = c N^a p^b by least squares in log space over records with ``dofs``, ``ranks`` and
+    ``solver_MiB_sum``; None unless the points fix all three (two sizes and two rank counts at
+    least).  ``residuals``: measured / fitted - 1 per point."""
+    pts = [(r["dofs"], r["ranks"], r["solver_MiB_sum"]) for r in recs if r.get("solver_MiB_sum", 0) > 0]
+    A = np.array([[1.0, math.log(n), math.log(p)] for n, p, _ in pts]).reshape(-1, 3)
+    if len(pts) < 3 or np.linalg.matrix_rank(A) < 3:
+        return None
+    y = np.log([m for _, _, m in pts])
+    (logc, a, b), *_ = np.linalg.lstsq(A, y, rcond=None)
+    res = np.exp(y - A @ np.array([logc, a, b])) - 1.0
+    return {"c": float(math.exp(logc)), "a": float(a), "b": float(b), "points": len(pts),
+            "max_abs_residual": float(np.abs(res).max()), "residuals": [round(float(x), 4) for x in res]}
+
+
+def memory_series(series: tuple[str, tuple[float, ...], tuple[int, ...]], recs: list[dict], mumps: dict,
+                  out: Path) -> dict:
+    """Both solvers' memory at each (size, ranks) of ``series``, reusing the rows already run
+    (``recs``, ``mumps``), and each solver's fit."""
+    scene, sizes, ranks = series
+    have = {("bddc", r["mesh_size_mm"], r["ranks"]): r for r in recs if r["scene_file"] == scene and "error" not in r}
+    have.update({("mumps", h, 2): m for (sc, h), m in mumps.items() if sc == scene and "error" not in m})
+    points: dict[str, list[dict]] = {"mumps": [], "bddc": []}
+    for h in sizes:
+        for n in ranks:
+            for solver in ("mumps", "bddc"):
+                r = have.get((solver, h, n)) or probe(scene, h, solver, n, out, tag="mem")
+                row = {"solver": solver, "mesh_size_mm": h, "ranks": n}
+                row.update({k: r.get(k) for k in ("dofs", "solver_MiB_sum", "solver_KiB_per_dof",
+                                                  "rss_peak_MiB_max_rank", "krylov_iterations", "error")})
+                print(json.dumps(row), flush=True)
+                points[solver].append(row)
+    return {"scene_file": scene, "points": points,
+            "fits": {s: fit_memory([r for r in pts if not r.get("error")]) for s, pts in points.items()}}
+
+
+def memory_table(mem: dict) -> str:
+    lines = ["", "## Memory against ranks (both solvers, resident growth of the solve summed over the ranks)", "",
+             f"Scene {mem['scene_file']}.  Ranks above 2 share the 2 cores; memory, unlike time, does not "
+             "depend on that.", "",
+             "| h mm | DOFs | ranks | MUMPS MiB | BDDC MiB | BDDC / MUMPS | largest rank MiB, MUMPS / BDDC |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for m, b in zip(mem["points"]["mumps"], mem["points"]["bddc"]):
+        if m.get("error") or b.get("error"):
+            lines.append(f"| {m['mesh_size_mm']:g} | | {m['ranks']} | failed: {m.get('error') or b.get('error')} "
+                         "| | | |")
+            continue
+        lines.append(f"| {m['mesh_size_mm']:g} | {m['dofs']:,} | {m['ranks']} | {m['solver_MiB_sum']:,.0f} "
+                     f"| {b['solver_MiB_sum']:,.0f} | {b['solver_MiB_sum'] / m['solver_MiB_sum']:.2f} "
+                     f"| {m['rss_peak_MiB_max_rank']:,.0f} / {b['rss_peak_MiB_max_rank']:,.0f} |")
+    lines.append("")
+    for s, f in mem["fits"].items():
+        lines.append(f"- {s}: " + (f"MiB = {f['c']:.3g} N^{f['a']:.3f} p^{f['b']:.3f} (residuals within "
+                                   f"{100 * f['max_abs_residual']:.0f} %)" if f else "no fit (too few points)"))
+    return "\n".join(lines) + "\n"
 
 
 def _pair(r: dict) -> str:
@@ -97,14 +163,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/scaling"))
     ap.add_argument("--quick", action="store_true", help="the tube at 1.6 mm on 2 ranks (the test)")
     args = ap.parse_args(argv)
-    recs = run(QUICK if args.quick else ROWS, args.out)
+    mumps: dict[tuple[str, float], dict] = {}
+    recs = run(QUICK if args.quick else ROWS, args.out, mumps)
+    mem = memory_series(QUICK_MEMORY if args.quick else MEMORY, recs, mumps, args.out)
     args.out.mkdir(parents=True, exist_ok=True)
-    for name, text in (("bddc.json", json.dumps(recs, indent=1)), ("bddc.md", table(recs))):
+    md = table(recs) + memory_table(mem)
+    for name, text in (("bddc.json", json.dumps(recs, indent=1)), ("bddc_memory.json", json.dumps(mem, indent=1)),
+                       ("bddc.md", md)):
         tmp = args.out / (name + ".tmp")
         tmp.write_text(text)
         tmp.replace(args.out / name)
-    print(table(recs))
-    return 0 if all("error" not in r for r in recs) else 1
+    print(md)
+    failed = [r for pts in mem["points"].values() for r in pts if r.get("error")]
+    return 0 if all("error" not in r for r in recs) and not failed else 1
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from fem.launch import run_fem
+from fem.petsc_options import AUTO_MEMORY_FRACTION, MEMORY_FITS
 
 FAMILIES: dict[str, tuple[str, list[float]]] = {
     # kappa/mu = 100 everywhere; the tube is homogeneous, the others have thin stiff layers.
@@ -213,11 +214,16 @@ def solve_cost(n: float, fit: dict, s2: float, notes: dict) -> dict:
     """MUMPS time and memory at n DOFs on 1-64 nodes like this one."""
     t2 = at(fit["mumps_time_s"], n)  # the series ran on 2 ranks = one node
     mem = at(fit["mumps_memory_MiB"], n) / 1024.0
+    # MUMPS's summed memory grows with the ranks as p^b, measured from 2 to 8 ranks (bddc_study's
+    # memory series, fem.petsc_options.MEMORY_FITS): on k nodes, k^b times the one-node sum
+    # of k nodes; it fits if it is within the share of a node that linear = "auto" allows MUMPS
+    b = MEMORY_FITS["mumps"][2]
     nodes = {}
-    for k in (1, 2, 4, 8, 16, 32, 64):
+    for k in (1, 2, 4, 8, 16, 32, 64, 128, 256):
         t = t2 / s2 ** math.log2(k)
-        nodes[str(k)] = {"linear_s_per_solve": round(t, 1), "memory_GiB_per_node": round(mem / k * 1.2, 1),
-                         "fits_in_memory": mem / k * 1.2 <= NODE_MEMORY_GIB,
+        per_node = mem * k**b / k
+        nodes[str(k)] = {"linear_s_per_solve": round(t, 1), "memory_GiB_per_node": round(per_node, 1),
+                         "fits_in_memory": per_node <= AUTO_MEMORY_FRACTION * NODE_MEMORY_GIB,
                          "linear_h_total": round(t * notes["tangent_solves"] / 3600, 2)}
     fewest = next((int(k) for k, v in nodes.items() if v["fits_in_memory"]), None)
     return {"dofs": round(n), "solver": "mumps", "memory_GiB_total": round(mem, 1), "nodes": nodes,
@@ -227,8 +233,9 @@ def solve_cost(n: float, fit: dict, s2: float, notes: dict) -> dict:
                                                  f"{fit['mumps_time_s']['range_dofs']} DOFs)",
                             "memory_fit": f"MiB = {fit['mumps_memory_MiB']['c']:.3g} "
                                           f"N^{fit['mumps_memory_MiB']['p']:.2f}",
-                            "nodes": f"{NODE_RANKS} ranks and {NODE_MEMORY_GIB:g} GiB per node; the factor's memory "
-                                     "spread evenly over the nodes plus 20 %",
+                            "nodes": f"{NODE_RANKS} ranks and {NODE_MEMORY_GIB:g} GiB per node; the sum over the "
+                                     f"nodes k^{b:.3f} times one node's (measured on 2-8 ranks), spread evenly; it "
+                                     f"fits within {AUTO_MEMORY_FRACTION:g} of a node, as linear = 'auto' asks",
                             "speedup": f"x{s2:.2f} per doubling of ranks, as measured from 1 to 2 ranks here"}}
 
 
@@ -300,22 +307,37 @@ def summary_md(rows: list[dict], strong_rows: list[dict], proj: dict) -> str:
 
 
 SHOWCASE_MESH_MM = 0.21  # the tube at 1,039,089 P2 DOFs: the largest run of the iterative path here
+# The thin-layer showcase: one cuff chamber at 1.2 mm in plane (226,053 P2 DOFs; the cuff paper
+# meshed at 1 mm), BDDC on one subdomain per rank, the cycle's inflation to its 120 mmHg peak.
+CUFF_SHOWCASE_MESH_MM = 1.2
+SHOWCASES = {
+    "tube": ("tube_gamg_showcase", "cases/tube_neohooke.toml", "gamg", SHOWCASE_MESH_MM, ""),
+    "cuff": ("cuff_bddc_showcase", "cases/cuff/base_cycle.toml", "bddc", CUFF_SHOWCASE_MESH_MM,
+             '[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n'),
+}
 
 
-def showcase(out: Path, ranks: int) -> dict:
-    """The largest run of the iterative path measured here (``--showcase``, about 80 min on 2
-    ranks): the tube to its final load with linear = "gamg", its sidecar's figures."""
-    scene = out / "scenes" / "tube_gamg_showcase.toml"
+def showcase_scene(out: Path, which: str) -> Path:
+    """The overlay of showcase ``which``, written under ``out/scenes``."""
+    name, base, linear, h, extra = SHOWCASES[which]
+    scene = out / "scenes" / f"{name}.toml"
     scene.parent.mkdir(parents=True, exist_ok=True)
-    scene.write_text(f'[scene]\nextends = "{Path("cases/tube_neohooke.toml").resolve()}"\n'
-                     f'name = "tube_gamg_showcase"\n[solver]\nlinear = "gamg"\n'
-                     f'[fidelity.fast]\nmesh_size_mm = {SHOWCASE_MESH_MM}\n')
-    run = out / "showcase"
+    scene.write_text(f'[scene]\nextends = "{Path(base).resolve()}"\nname = "{name}"\n[solver]\nlinear = "{linear}"\n'
+                     f'[fidelity.fast]\nmesh_size_mm = {h}\n' + extra)
+    return scene
+
+
+def showcase(out: Path, ranks: int, which: str = "tube") -> dict:
+    """A large run of an iterative path to its final load (``--showcase``): the tube with GAMG
+    (about 80 min on 2 ranks), or the cuff chamber with BDDC to 120 mmHg; its sidecar's figures in
+    ``showcase.json`` (``showcase_cuff.json``)."""
+    scene = showcase_scene(out, which)
+    run = out / ("showcase" if which == "tube" else f"showcase_{which}")
     proc = run_fem("run", str(scene), "--out", str(run), "--no-render", ranks=ranks)
     if proc.returncode != 0:
         return {"error": (proc.stderr.strip().splitlines() or ["?"])[-1]}
     rec = showcase_record(run)
-    (out / "showcase.json").write_text(json.dumps(rec, indent=1))
+    (out / ("showcase.json" if which == "tube" else f"showcase_{which}.json")).write_text(json.dumps(rec, indent=1))
     return rec
 
 
@@ -328,7 +350,10 @@ def showcase_record(run: Path) -> dict:
            "steps": len(steps), "failed_steps": side["failed_steps"],
            "newton_iterations": side["newton_iterations_total"],
            "krylov_iterations": sum(s["linear_iterations"] for s in steps),
-           "error_rel_vs_radial": side["error_rel_max"], "folder": str(run)}
+           "error_rel_vs_radial": side.get("error_rel_max"), "final_step": steps[-1] if steps else {},
+           "assemble_s": round(sum(s["assemble_s"] for s in steps), 1),
+           "linear_solve_s": round(sum(s["linear_solve_s"] for s in steps), 1),
+           "folder": str(run)}
     return rec
 
 
@@ -337,11 +362,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/scaling"))
     ap.add_argument("--np", type=int, default=2, help="ranks of the refinement series")
     ap.add_argument("--quick", action="store_true", help="two small tube sizes only (the pipeline's test)")
-    ap.add_argument("--showcase", action="store_true",
-                    help=f"only the showcase run: the tube at {SHOWCASE_MESH_MM} mm with GAMG (about 80 min)")
+    ap.add_argument("--showcase", nargs="?", const="tube", choices=sorted(SHOWCASES),
+                    help=f"only a showcase run: the tube at {SHOWCASE_MESH_MM} mm with GAMG (about 80 min; the "
+                         f"default), or the cuff chamber at {CUFF_SHOWCASE_MESH_MM} mm with BDDC to 120 mmHg")
     args = ap.parse_args(argv)
     if args.showcase:
-        rec = showcase(args.out, args.np)
+        rec = showcase(args.out, args.np, args.showcase)
         print(json.dumps(rec))
         return 1 if "error" in rec else 0
     families = QUICK if args.quick else FAMILIES

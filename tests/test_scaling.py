@@ -89,14 +89,31 @@ def test_quick_scaling_writes_its_record(tmp_path):
     assert (out / "scaling.png").stat().st_size > 10_000 and "| tube | gamg |" in (out / "summary.md").read_text()
 
 
-def test_auto_chooses_by_the_memory_mumps_would_need():
-    from fem.petsc_options import choose_linear, mumps_memory_MiB
+def test_auto_chooses_by_the_memory_each_solver_would_need():
+    from fem.petsc_options import choose_linear, mumps_memory_MiB, solver_memory_MiB
 
-    need = mumps_memory_MiB(1_000_000)  # 1e6 P2 DOFs: about 30 GiB by the actuator's measured fit
-    assert 20 * 1024 < need < 40 * 1024
+    need = mumps_memory_MiB(1_000_000)  # 1e6 P2 DOFs on 2 ranks: about 34 GiB by the actuator's measured fit
+    assert 20 * 1024 < need < 50 * 1024
     assert choose_linear(1_000_000, available_MiB=2 * need)[0] == "mumps"
-    solver, why = choose_linear(1_000_000, available_MiB=need)  # 80 % of it is not enough
-    assert solver == "gamg" and why.startswith("auto: GAMG, MUMPS would need about")
+    solver, why = choose_linear(1_000_000, available_MiB=need)  # 80 % of it is not enough, nor is BDDC's more
+    assert solver == "gamg" and why.startswith("auto: GAMG, MUMPS would need about") and "BDDC about" in why
+    # MUMPS's sum grows with the ranks, BDDC's hardly: on 256 ranks BDDC fits where MUMPS does not
+    m, b = mumps_memory_MiB(1_000_000, 256), solver_memory_MiB("bddc", 1_000_000, 256)
+    assert b < 0.8 * m and solver_memory_MiB("bddc", 1_000_000, 2) > need
+    assert choose_linear(1_000_000, available_MiB=m, ranks=256)[0] == "bddc"
+    # ... but not for a mixed tangent, nor on one rank (one subdomain is one LU)
+    assert choose_linear(1_000_000, available_MiB=m, ranks=256, mixed=True)[0] == "gamg"
+    assert choose_linear(1_000_000, available_MiB=mumps_memory_MiB(1_000_000, 1), ranks=1)[0] == "gamg"
+
+
+def test_memory_fit_recovers_a_made_up_law_and_refuses_too_few_points():
+    from studies.bddc_study import fit_memory
+
+    pts = [{"dofs": n, "ranks": p, "solver_MiB_sum": 3e-4 * n**1.4 * p**0.05} for n in (8e4, 2e5) for p in (2, 4, 8)]
+    f = fit_memory(pts)
+    assert f["a"] == pytest.approx(1.4) and f["b"] == pytest.approx(0.05) and f["c"] == pytest.approx(3e-4)
+    assert f["max_abs_residual"] < 1e-9
+    assert fit_memory([r for r in pts if r["ranks"] == 2]) is None  # one rank count: b is not fixed
 
 
 def test_auto_on_a_small_scene_runs_mumps_and_says_so(tmp_path):
@@ -158,6 +175,12 @@ def test_quick_bddc_study_writes_its_record(tmp_path):
     (rec,) = json.loads((out / "bddc.json").read_text())
     assert rec["dofs"] == 5772 and rec["converged"] and rec["energy_diff_vs_mumps_rel"] < 1e-6
     assert "| tube | 1.6 | 5,772 | 2 | 1 |" in (out / "bddc.md").read_text()
+    # the memory series: the 2-rank row above reused, three more points, both solvers fitted
+    mem = json.loads((out / "bddc_memory.json").read_text())
+    assert [(r["mesh_size_mm"], r["ranks"]) for r in mem["points"]["bddc"]] == [(2.4, 2), (2.4, 4), (1.6, 2), (1.6, 4)]
+    assert mem["points"]["bddc"][2]["solver_MiB_sum"] == rec["solver_MiB_sum"]
+    assert all(mem["fits"][s]["points"] == 4 and 0.5 < mem["fits"][s]["a"] < 2.5 for s in ("mumps", "bddc"))
+    assert "## Memory against ranks" in (out / "bddc.md").read_text()
 
 
 def test_subdomain_tangent_reassembles_the_tangent_at_each_new_state():
@@ -198,3 +221,17 @@ def test_subdomain_tangent_reassembles_the_tangent_at_each_new_state():
         y_is.axpy(-1.0, y)
         assert y_is.norm() <= 1e-12 * y.norm(), amp
     assert abs(products[2] - products[0]) > 1e-3 * products[0]  # the states' tangents differ
+
+
+def test_showcase_overlays_change_only_the_solver_the_mesh_and_the_end(tmp_path, monkeypatch):
+    from fem.launch import ROOT
+    from fem.scene import load_scene
+    from studies.scaling import showcase_scene
+
+    monkeypatch.chdir(ROOT)  # the overlays extend the shipped scenes by their repository paths
+    tube, cuff = (load_scene(showcase_scene(tmp_path, w)) for w in ("tube", "cuff"))
+    base = load_scene(ROOT / "cases" / "cuff" / "base_cycle.toml")
+    assert tube.solver.linear == "gamg" and tube.fidelity(None).mesh_size_mm == 0.21
+    assert cuff.solver.linear == "bddc" and cuff.fidelity(None).mesh_size_mm == 1.2
+    assert cuff.pressures == base.pressures and cuff.materials == base.materials and cuff.bcs == base.bcs
+    assert [(s.qoi, s.above) for s in cuff.stop] == [("pressure_mmHg", 119.999)]
