@@ -132,7 +132,8 @@ def choose_linear(dofs: int, available_MiB: float, ranks: int = 2, mixed: bool =
     2 or more ranks) if its projected memory fits; GAMG otherwise.  Not by speed: measured by
     ``make scaling`` on 2 ranks BDDC is 2-3.4x slower than MUMPS at every size to 2.3e5 DOFs, and
     GAMG does not converge on the thin-layer scenes (the actuator, the cuff) at any size; on the
-    homogeneous tube GAMG is faster only above about 9.5e5 DOFs (fitted, docs/cluster.md).
+    homogeneous tube GAMG is faster only above about 4.2e5 DOFs (fitted; 9.5e5 in the invocation
+    before, docs/cluster.md).
     MUMPS's memory is the limit that ends a run.  By the fits BDDC needs less than MUMPS only on
     many ranks (above about 20 at 1e6 DOFs, 60 at 1e7).  Returns (solver, reason)."""
     limit = AUTO_MEMORY_FRACTION * available_MiB
@@ -171,7 +172,7 @@ def available_memory_MiB(comm) -> float:
     mine = 0.0
     if node.rank == 0 and given:
         mine = per_node
-    elif node.rank == 0:
+    elif node.rank == 0:  # each node's MemAvailable, counted once
         try:
             with open("/proc/meminfo") as fh:
                 mine = next(float(line.split()[1]) / 1024 for line in fh if line.startswith("MemAvailable:"))

@@ -215,8 +215,8 @@ def solve_cost(n: float, fit: dict, s2: float, notes: dict) -> dict:
     t2 = at(fit["mumps_time_s"], n)  # the series ran on 2 ranks = one node
     mem = at(fit["mumps_memory_MiB"], n) / 1024.0
     # MUMPS's summed memory grows with the ranks as p^b, measured from 2 to 8 ranks (bddc_study's
-    # memory series, fem.petsc_options.MEMORY_FITS): on k nodes, k^b times the one-node sum
-    # of k nodes; it fits if it is within the share of a node that linear = "auto" allows MUMPS
+    # memory series, fem.petsc_options.MEMORY_FITS): on k nodes it is k^b times the one-node sum.
+    # k nodes fit if each one's share is within the fraction of a node that linear = "auto" allows.
     b = MEMORY_FITS["mumps"][2]
     nodes = {}
     for k in (1, 2, 4, 8, 16, 32, 64, 128, 256):
@@ -332,12 +332,13 @@ def showcase(out: Path, ranks: int, which: str = "tube") -> dict:
     (about 80 min on 2 ranks), or the cuff chamber with BDDC to 120 mmHg; its sidecar's figures in
     ``showcase.json`` (``showcase_cuff.json``)."""
     scene = showcase_scene(out, which)
-    run = out / ("showcase" if which == "tube" else f"showcase_{which}")
+    stem = "showcase" if which == "tube" else f"showcase_{which}"  # the tube's keeps its earlier name
+    run = out / stem
     proc = run_fem("run", str(scene), "--out", str(run), "--no-render", ranks=ranks)
     if proc.returncode != 0:
         return {"error": (proc.stderr.strip().splitlines() or ["?"])[-1]}
     rec = showcase_record(run)
-    (out / ("showcase.json" if which == "tube" else f"showcase_{which}.json")).write_text(json.dumps(rec, indent=1))
+    (out / f"{stem}.json").write_text(json.dumps(rec, indent=1))
     return rec
 
 
