@@ -115,7 +115,8 @@ def run_scene(
         raise SceneError(f"scene.reference.kind: '{ref.kind}' must be radial_tube or radial_sphere")
     if ref is not None and len(materials) != 1:
         raise SceneError("scene.reference: the radial reference needs a single-material wall")
-    ncells = comm.allreduce(mesh.topology.index_map(3).size_local, op=MPI.SUM)
+    cells_per_rank = comm.allgather(mesh.topology.index_map(3).size_local)  # the partition, for the record
+    ncells = sum(cells_per_rank)
     _say(comm, quiet, f"{scene.name} [{fid_name}]: {ncells} cells, {mech.dofs} DOFs, {mech.element}, "
                       f"{comm.size} rank(s)")
 
@@ -311,7 +312,8 @@ def run_scene(
             "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver),
                        "linear_choice": solver.linear_choice},
             "mesh": {"cells": ncells, "mesh_size_mm": fid.mesh_size_mm, "geometry_order": fid.geometry_order,
-                     "refine": fid.refine, "dofs": mech.dofs, "element": mech.element},
+                     "refine": fid.refine, "dofs": mech.dofs, "element": mech.element,
+                     "cells_per_rank": cells_per_rank},
             "ranks": comm.size, "versions": versions(), "wall_s": wall, "memory": peak_memory(comm, mech.dofs),
             "newton_iterations_total": result.total_newton_iterations, "failed_steps": result.failed_attempts,
             "domain_cuts": solver.cuts, "chord_iterations": solver.reused, "steps": len(rows),

@@ -9,6 +9,7 @@ returns the names of its physical groups.  Only rank 0 ever touches Gmsh.
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -219,6 +220,12 @@ def create_mesh(name: str, dims: dict[str, Any], mesh_size_mm: float, order: int
     check_cell(b, cell, order)
     tags: Tags | None = None
     error: str | None = None
+    # dolfinx partitions the cells with PT-Scotch, whose threads race: with more than one the
+    # partition differs from run to run (measured: 8 ranks, the same mesh, three runs, three
+    # partitions; BDDC took 33-70 FGMRES iterations per Newton iteration on the same tangents).
+    # One thread makes a run repeat itself; Scotch reads the variable at each call.  A value the
+    # user has set is kept.
+    os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
     if comm.rank == 0:
         with gmsh_session(name) as gmsh:
             try:

@@ -297,3 +297,25 @@ def test_auto_takes_bddc_where_only_its_memory_fits(tmp_path):
                   cwd=ROOT, env={"SPA_NODE_MEMORY_MIB": "lots"})
     assert bad.returncode != 0 and not (tmp_path / "bad").exists()
     assert bad.stderr.strip().splitlines()[-1].count("SPA_NODE_MEMORY_MIB='lots'") == 1
+
+
+@pytest.mark.mpi
+@pytest.mark.slow
+def test_a_run_on_eight_ranks_repeats_its_partition_and_krylov_counts(tmp_path):
+    """The tube with BDDC on 8 ranks, run twice: the same cells on each rank and the same FGMRES
+    iterations in every step.  PT-Scotch's threads race (geometry.gmsh_io.create_mesh); with two
+    of them, two runs gave cells per rank 111-113 and 111-114 in different orders and FGMRES
+    counts 93 / 96 / 110 / 135 / 70 against 85 / 87 / 89 / 109 / 63."""
+    scene = tmp_path / "tube_bddc.toml"
+    scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "tube_neohooke.toml"}"\nname = "tube_bddc"\n'
+                     '[solver]\nlinear = "bddc"\n')
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        proc = cli("run", str(scene), "--out", str(out), "--no-render", "--no-fields", "--quiet", ranks=8)
+        assert proc.returncode == 0, proc.stderr
+        side = json.loads((out / "sidecar.json").read_text())
+        steps = json.loads((out / "history.json").read_text())["steps"]
+        runs.append((side["mesh"]["cells_per_rank"], [s["linear_iterations"] for s in steps]))
+    assert len(runs[0][0]) == 8 and sum(runs[0][0]) == side["mesh"]["cells"]
+    assert runs[0] == runs[1]
