@@ -7,9 +7,11 @@ aggregates do not represent.  BDDC builds its coarse space from the subdomains i
 rank's Neumann matrix, ``fem.matis``; primal corners, edges and faces with the rigid-body modes,
 ``fem.petsc_options.bddc_options``).  Each row is one tangent solve (``fem.linear_probe --solver bddc``,
 u = 0, t = 0.05), one subdomain per rank, FGMRES to 1e-8 of the true residual, limit 300;
-ranks above the 2 cores are oversubscribed (counts, not times, are the point there).  The
-actuator at 4 mm is repeated: the mesh partition, and with it the subdomains, differs between
-runs.  Every converged row's energy du . R is compared with MUMPS's on the same tangent.
+ranks above the 2 cores are oversubscribed (counts, not times, are the point there).  Each row
+runs once: the mesh partition, and with it the subdomains, is the same at every run
+(``geometry.gmsh_io.create_mesh``; before, PT-Scotch's threads gave a new one each time, and the
+actuator at 4 mm was repeated for the spread).  Every converged row's energy du . R is compared
+with MUMPS's on the same tangent.
 Then the memory series: both solvers on the actuator at 1.4 and 1 mm on 2, 4 and 8 ranks, and
 the fit MiB = c N^a p^b of each (the memory ``linear = "auto"`` projects,
 ``fem.petsc_options.MEMORY_FITS``).  Memory, unlike time, is measured on oversubscribed ranks too.
@@ -36,7 +38,7 @@ CUFF = ("cuff_chamber", "cases/cuff/base_cycle.toml")
 # size series on 2 (to 2e5 DOFs: where BDDC would overtake MUMPS on this machine, if it did).
 ROWS: list[tuple[str, str, float, int, int]] = (
     [(*TUBE, 1.6, n, 1) for n in (2, 4, 8)]
-    + [(*ACTUATOR, 4.0, n, r) for n, r in ((2, 3), (4, 3), (8, 2))] + [(*ACTUATOR, 2.0, n, 1) for n in (2, 4)]
+    + [(*ACTUATOR, 4.0, n, 1) for n in (2, 4, 8)] + [(*ACTUATOR, 2.0, n, 1) for n in (2, 4)]
     + [(*ACTUATOR, h, 2, 1) for h in (1.4, 1.0)]
     + [(*CUFF, 8.0, n, 1) for n in (2, 4, 8)] + [(*CUFF, 4.0, n, 1) for n in (2, 4)]
     + [(*CUFF, h, 2, 1) for h in (2.0, 1.2)])
