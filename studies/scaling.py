@@ -16,7 +16,8 @@ family's scene at a mesh size, with MUMPS or with the iterative path (GAMG, ``[s
 
 A family's GAMG series stops at the first size where GAMG does not converge in its iteration
 limit: a larger mesh would cost more and show the same.  ``--quick`` runs two small tube sizes
-only (the test of this pipeline).
+only (the test of this pipeline).  ``--showcase [tube|cuff]`` runs one large scene to its final
+load instead (``studies.showcase``).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 
 from fem.launch import run_fem
 from fem.petsc_options import AUTO_MEMORY_FRACTION, MEMORY_FITS
+from studies.showcase import CUFF_SHOWCASE_MESH_MM, SHOWCASE_MESH_MM, SHOWCASES, showcase
 
 FAMILIES: dict[str, tuple[str, list[float]]] = {
     # kappa/mu = 100 everywhere; the tube is homogeneous, the others have thin stiff layers.
@@ -304,58 +306,6 @@ def summary_md(rows: list[dict], strong_rows: list[dict], proj: dict) -> str:
             lines.append(f"- {key}: {p['dofs']:,} DOFs, MUMPS {p['memory_GiB_total']} GiB in all, fits on "
                          f"{p['fewest_nodes_that_fit']} node(s) of {NODE_MEMORY_GIB:g} GiB")
     return "\n".join(lines) + "\n"
-
-
-SHOWCASE_MESH_MM = 0.21  # the tube at 1,039,089 P2 DOFs: the largest run of the iterative path here
-# The thin-layer showcase: one cuff chamber at 1.2 mm in plane (226,053 P2 DOFs; the cuff paper
-# meshed at 1 mm), BDDC on one subdomain per rank, the cycle's inflation to its 120 mmHg peak.
-CUFF_SHOWCASE_MESH_MM = 1.2
-SHOWCASES = {
-    "tube": ("tube_gamg_showcase", "cases/tube_neohooke.toml", "gamg", SHOWCASE_MESH_MM, ""),
-    "cuff": ("cuff_bddc_showcase", "cases/cuff/base_cycle.toml", "bddc", CUFF_SHOWCASE_MESH_MM,
-             '[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n'),
-}
-
-
-def showcase_scene(out: Path, which: str) -> Path:
-    """The overlay of showcase ``which``, written under ``out/scenes``."""
-    name, base, linear, h, extra = SHOWCASES[which]
-    scene = out / "scenes" / f"{name}.toml"
-    scene.parent.mkdir(parents=True, exist_ok=True)
-    scene.write_text(f'[scene]\nextends = "{Path(base).resolve()}"\nname = "{name}"\n[solver]\nlinear = "{linear}"\n'
-                     f'[fidelity.fast]\nmesh_size_mm = {h}\n' + extra)
-    return scene
-
-
-def showcase(out: Path, ranks: int, which: str = "tube") -> dict:
-    """A large run of an iterative path to its final load (``--showcase``): the tube with GAMG
-    (about 80 min on 2 ranks), or the cuff chamber with BDDC to 120 mmHg; its sidecar's figures in
-    ``showcase.json`` (``showcase_cuff.json``)."""
-    scene = showcase_scene(out, which)
-    stem = "showcase" if which == "tube" else f"showcase_{which}"  # the tube's keeps its earlier name
-    run = out / stem
-    proc = run_fem("run", str(scene), "--out", str(run), "--no-render", ranks=ranks)
-    if proc.returncode != 0:
-        return {"error": (proc.stderr.strip().splitlines() or ["?"])[-1]}
-    rec = showcase_record(run)
-    (out / f"{stem}.json").write_text(json.dumps(rec, indent=1))
-    return rec
-
-
-def showcase_record(run: Path) -> dict:
-    """What showcase.json holds of a finished run folder."""
-    side = json.loads((run / "sidecar.json").read_text())
-    steps = json.loads((run / "history.json").read_text())["steps"]
-    rec = {"scene": side["scene"], "dofs": side["mesh"]["dofs"], "cells": side["mesh"]["cells"],
-           "ranks": side["ranks"], "status": side["status"], "wall_s": side["wall_s"], "memory": side["memory"],
-           "steps": len(steps), "failed_steps": side["failed_steps"],
-           "newton_iterations": side["newton_iterations_total"],
-           "krylov_iterations": sum(s["linear_iterations"] for s in steps),
-           "error_rel_vs_radial": side.get("error_rel_max"), "final_step": steps[-1] if steps else {},
-           "assemble_s": round(sum(s["assemble_s"] for s in steps), 1),
-           "linear_solve_s": round(sum(s["linear_solve_s"] for s in steps), 1),
-           "folder": str(run)}
-    return rec
 
 
 def main(argv: list[str] | None = None) -> int:

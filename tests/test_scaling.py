@@ -226,7 +226,7 @@ def test_subdomain_tangent_reassembles_the_tangent_at_each_new_state():
 def test_showcase_overlays_change_only_the_solver_the_mesh_and_the_end(tmp_path, monkeypatch):
     from fem.launch import ROOT
     from fem.scene import load_scene
-    from studies.scaling import showcase_scene
+    from studies.showcase import showcase_scene
 
     monkeypatch.chdir(ROOT)  # the overlays extend the shipped scenes by their repository paths
     tube, cuff = (load_scene(showcase_scene(tmp_path, w)) for w in ("tube", "cuff"))
