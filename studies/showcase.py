@@ -1,5 +1,5 @@
 """``python -m studies.scaling --showcase [tube|cuff]``: one large run of an iterative path to its
-final load, measured (issue 15's showcase), with its record in ``results/scaling/``.
+final load, measured (the scale-out record's showcase), with its record in ``results/scaling/``.
 
 - ``tube``: the neo-Hookean tube at 0.21 mm (1,039,089 P2 DOFs) with GAMG, about 80 min on 2 ranks;
   ``showcase.json``.
