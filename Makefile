@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 
-.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff leg cases design buckling locking strategies scaling pareto presets lint clean
+.PHONY: setup case test test-fast test-mpi test-cases bench compare bending validation cuff leg cases design buckling locking strategies scaling scaling-large pareto presets lint clean
 
 setup: .venv/.setup-done
 
@@ -117,6 +117,12 @@ scaling: setup
 	$(PYTHON) -m studies.scaling --np $(NP)
 	$(PYTHON) -m studies.gamg_diagnosis --np $(NP)
 	$(PYTHON) -m studies.bddc_study
+
+# Not in `scaling`: BDDC and MUMPS on the thin-layer tangents beyond 2e5 DOFs, as large as 24 GiB holds
+# (the actuator to 3.7e5, the cuff chamber to 8.7e5 DOFs), and where their time fits cross: bddc_large.md
+# (about 15 min, 19 GiB at the largest row; docs/cluster.md).
+scaling-large: setup
+	$(PYTHON) -m studies.bddc_study --large
 
 # The speed-accuracy trade per scene family: a converged reference (three nested refinements through
 # the thin layers, Richardson) and a ladder of fidelities against it, wall time and error:

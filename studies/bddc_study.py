@@ -17,6 +17,9 @@ the fit MiB = c N^a p^b of each (the memory ``linear = "auto"`` projects,
 ``fem.petsc_options.MEMORY_FITS``).  Memory, unlike time, is measured on oversubscribed ranks too.
 Files: ``results/scaling/bddc.json``, ``bddc_memory.json`` and ``bddc.md``.  ``--quick``: the tube
 at 1.6 mm on 2 ranks, and its memory series at 2.4 / 1.6 mm on 2 / 4 ranks (the pipeline's test).
+``--large`` (not in ``make scaling``; about 20 min and 19 GiB at its largest row): the thin-layer
+size series beyond 2e5 DOFs on 2 ranks, as large as this machine's memory holds, both solvers
+per row, and where the two time fits cross (``crossover``).  Files ``bddc_large.json``, ``bddc_large.md``.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from studies.scaling import probe
+from studies.scaling import fit_power, probe
 
 TUBE = ("tube", "cases/tube_neohooke.toml")
 ACTUATOR = ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml")
@@ -43,6 +46,10 @@ ROWS: list[tuple[str, str, float, int, int]] = (
     + [(*CUFF, 8.0, n, 1) for n in (2, 4, 8)] + [(*CUFF, 4.0, n, 1) for n in (2, 4)]
     + [(*CUFF, h, 2, 1) for h in (2.0, 1.2)])
 QUICK = [(*TUBE, 1.6, 2, 1)]
+# beyond 2e5 DOFs, 2 ranks: the actuator to 3.7e5 (0.7 mm), the cuff chamber to 8.7e5 (0.6 mm; both solvers
+# peak at about 19 GiB there, 0.55 mm's 1.03e6 DOFs would not fit the 24 GiB)
+LARGE = ([(*ACTUATOR, h, 2, 1) for h in (1.4, 1.0, 0.7)]
+         + [(*CUFF, h, 2, 1) for h in (1.2, 0.8, 0.6)])
 # (scene, mesh sizes, ranks) of the memory series; the quick one has as many points as the fit has parameters
 MEMORY = (ACTUATOR[1], (1.4, 1.0), (2, 4, 8))
 QUICK_MEMORY = (TUBE[1], (2.4, 1.6), (2, 4))
@@ -131,6 +138,39 @@ def memory_table(mem: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def crossover(recs: list[dict]) -> dict:
+    """Per family, power laws s = c N^p fitted to BDDC's and MUMPS's time on 2 ranks over the largest
+    three sizes, and the N where they cross: N* = (c_bddc / c_mumps)^(1 / (p_mumps - p_bddc)).  None
+    where MUMPS does not grow faster (no crossover ahead).  ``measured``: N* lies within the rows run."""
+    out = {}
+    for fam in dict.fromkeys(r["family"] for r in recs):
+        rows = [r for r in recs if r["family"] == fam and r["ranks"] == 2 and "error" not in r and r["converged"]]
+        n = [float(r["dofs"]) for r in rows]
+        fb = fit_power(n, [r["linear_s"] for r in rows])
+        fm = fit_power(n, [r["mumps_linear_s_np2"] for r in rows])
+        if fb is None or fm is None:
+            out[fam] = None
+            continue
+        star = (fb["c"] / fm["c"]) ** (1.0 / (fm["p"] - fb["p"])) if fm["p"] > fb["p"] else None
+        out[fam] = {"bddc": fb, "mumps": fm, "crossover_dofs": star,
+                    "measured": star is not None and min(n) <= star <= max(n)}
+    return out
+
+
+def crossover_lines(cross: dict) -> list[str]:
+    lines = ["", "## Where BDDC overtakes MUMPS on 2 ranks (time fits over the largest three sizes)", ""]
+    for fam, c in cross.items():
+        if c is None:
+            lines.append(f"- {fam}: too few converged rows to fit")
+            continue
+        b, m = c["bddc"], c["mumps"]
+        where = ("no crossover ahead (MUMPS does not grow faster)" if c["crossover_dofs"] is None else
+                 f"crossover at {c['crossover_dofs']:.3g} DOFs ("
+                 + ("within the rows run" if c["measured"] else "extrapolated beyond the rows run") + ")")
+        lines.append(f"- {fam}: BDDC s = {b['c']:.3g} N^{b['p']:.2f}, MUMPS s = {m['c']:.3g} N^{m['p']:.2f}; {where}")
+    return lines
+
+
 def _pair(r: dict) -> str:
     """The time ratio and the memory per DOF against MUMPS, for a row on 2 ranks (MUMPS's ranks)."""
     m_s, m_kib = r.get("mumps_linear_s_np2"), r.get("mumps_KiB_per_dof_np2")
@@ -164,8 +204,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m studies.bddc_study", description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results/scaling"))
     ap.add_argument("--quick", action="store_true", help="the tube at 1.6 mm on 2 ranks (the test)")
+    ap.add_argument("--large", action="store_true", help="the thin-layer size series beyond 2e5 DOFs (about 20 min)")
     args = ap.parse_args(argv)
     mumps: dict[tuple[str, float], dict] = {}
+    if args.large:
+        return large(args.out, mumps)
     recs = run(QUICK if args.quick else ROWS, args.out, mumps)
     mem = memory_series(QUICK_MEMORY if args.quick else MEMORY, recs, mumps, args.out)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -178,6 +221,21 @@ def main(argv: list[str] | None = None) -> int:
     print(md)
     failed = [r for pts in mem["points"].values() for r in pts if r.get("error")]
     return 0 if all("error" not in r for r in recs) and not failed else 1
+
+
+def large(out: Path, mumps: dict) -> int:
+    recs = run(LARGE, out, mumps)
+    cross = crossover(recs)
+    out.mkdir(parents=True, exist_ok=True)
+    md = table(recs).replace("# BDDC on the thin-layer tangents", "# BDDC and MUMPS beyond 2e5 DOFs", 1)
+    md += "\n".join(crossover_lines(cross)) + "\n"
+    for name, text in (("bddc_large.json", json.dumps({"rows": recs, "crossover": cross}, indent=1)),
+                       ("bddc_large.md", md)):
+        tmp = out / (name + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(out / name)
+    print(md)
+    return 0 if all("error" not in r for r in recs) else 1
 
 
 if __name__ == "__main__":

@@ -116,6 +116,21 @@ def test_memory_fit_recovers_a_made_up_law_and_refuses_too_few_points():
     assert fit_memory([r for r in pts if r["ranks"] == 2]) is None  # one rank count: b is not fixed
 
 
+def test_crossover_of_two_made_up_time_laws_is_where_they_are_equal():
+    from studies.bddc_study import crossover
+
+    # BDDC 1e-4 N^1.3 s, MUMPS 1e-7 N^2 s: equal at N* = (1e-4 / 1e-7)^(1 / 0.7) = 19,307
+    rows = [{"family": "f", "ranks": 2, "converged": True, "dofs": n, "linear_s": 1e-4 * n**1.3,
+             "mumps_linear_s_np2": 1e-7 * n**2} for n in (5e3, 1e4, 3e4, 6e4)]
+    c = crossover(rows)["f"]
+    assert c["crossover_dofs"] == pytest.approx(1000 ** (1 / 0.7)) and c["measured"]
+    assert c["bddc"]["range_dofs"] == [1e4, 6e4]  # the largest three only
+    # MUMPS growing no faster: no crossover ahead; a non-converged row is not fitted
+    slow = [dict(r, mumps_linear_s_np2=1e-3 * r["dofs"]) for r in rows]
+    assert crossover(slow)["f"]["crossover_dofs"] is None
+    assert crossover([dict(rows[0], converged=False), rows[1]])["f"] is None
+
+
 def test_auto_on_a_small_scene_runs_mumps_and_says_so(tmp_path):
     from conftest import ROOT, cli
 
