@@ -27,6 +27,7 @@ from scenes import SolverSpec
 
 from .errors import SceneError
 from .matis import SubdomainTangent
+from .mumps_memory import analysis_memory_MiB
 from .petsc_options import available_memory_MiB, base_petsc_options, choose_linear, unused_petsc_options
 from .quadrature import points as quadrature_points
 
@@ -106,12 +107,25 @@ class NewtonSolver:
         """``fields``: the global indices of the owned DOFs of each field of a mixed unknown
         ({'u': ..., 'p': ...}, ``Mechanics.field_dofs``); the iterative path then splits by them."""
         self.comm = u.function_space.mesh.comm
+        self.R = fem.form(R, jit_params=jit_params or {})
+        self.dR = fem.form(dR, jit_params=jit_params or {})
         self.linear_choice = ""
+        self.mumps_estimate_MiB: float | None = None  # MUMPS's analysis, for linear = "auto"
+        aij: PETSc.Mat | None = None
         if spec.linear == "auto":  # by memory: MUMPS while it fits, then BDDC, GAMG (fem.petsc_options.choose_linear)
             V = u.function_space
             dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
+            # MUMPS's own estimate for this tangent on these ranks (fem.mumps_memory), with the run's
+            # MUMPS options but its default workspace margin: the 80 % that base_petsc_options reserves
+            # is address space that stays untouched (resident growth 1.05-1.10x the estimate at the
+            # default 20 %, 0.72x the estimate at 80 %; docs/cluster.md)
+            aij = fpetsc.create_matrix(self.dR)
+            fpetsc.assemble_matrix(aij, self.dR, bcs)
+            aij.assemble()
+            given = {k: v for k, v in spec.petsc.items() if k.startswith("mat_mumps_") and k != "mat_mumps_icntl_14"}
+            self.mumps_estimate_MiB = analysis_memory_MiB(aij, given)[0]
             linear, self.linear_choice = choose_linear(dofs, available_memory_MiB(self.comm), ranks=self.comm.size,
-                                                       mixed=bool(fields))
+                                                       mixed=bool(fields), mumps_MiB=self.mumps_estimate_MiB)
             spec = dataclasses.replace(spec, linear=linear)
             if self.comm.rank == 0:
                 print(self.linear_choice, flush=True)
@@ -122,8 +136,6 @@ class NewtonSolver:
         # where; _cut_where is the cell of the last halved update of the current solve
         self.locator: Any = None
         self._cut_where = ""
-        self.R = fem.form(R, jit_params=jit_params or {})
-        self.dR = fem.form(dR, jit_params=jit_params or {})
         self.subdomains: SubdomainTangent | None = None
         if spec.linear == "bddc":
             if fields:
@@ -133,8 +145,10 @@ class NewtonSolver:
             # BDDC's operator is the sum of the ranks' subdomain (Neumann) matrices (fem.matis)
             self.subdomains = SubdomainTangent(self.dR, u.function_space, bcs)
             self.A = self.subdomains.matrix
+            if aij is not None:
+                aij.destroy()
         else:
-            self.A = fpetsc.create_matrix(self.dR)
+            self.A = aij if aij is not None else fpetsc.create_matrix(self.dR)
         self.b = fpetsc.create_vector(self.R)
         self.x = self.u.vector.copy()
         # the owned Dirichlet dofs, and a work vector for (x - g) on them (_lifting_needed)

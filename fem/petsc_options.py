@@ -126,21 +126,26 @@ def mumps_memory_MiB(dofs: int, ranks: int = 2) -> float:
     return solver_memory_MiB("mumps", dofs, ranks)
 
 
-def choose_linear(dofs: int, available_MiB: float, ranks: int = 2, mixed: bool = False) -> tuple[str, str]:
-    """``[solver] linear = "auto"``: MUMPS while its projected memory fits in 80 % of what the
-    nodes have available; beyond it BDDC (one subdomain per rank, the displacement formulation on
-    2 or more ranks) if its projected memory fits; GAMG otherwise.  Not by speed: measured by
-    ``make scaling`` on 2 ranks BDDC is 2-3.4x slower than MUMPS at every size to 2.3e5 DOFs, and
-    GAMG does not converge on the thin-layer scenes (the actuator, the cuff) at any size; on the
-    homogeneous tube GAMG is faster only above about 4.2e5 DOFs (fitted; 9.5e5 in the invocation
-    before, docs/cluster.md).
-    MUMPS's memory is the limit that ends a run.  By the fits BDDC needs less than MUMPS only on
-    many ranks (above about 20 at 1e6 DOFs, 60 at 1e7).  Returns (solver, reason)."""
+def choose_linear(dofs: int, available_MiB: float, ranks: int = 2, mixed: bool = False,
+                  mumps_MiB: float | None = None) -> tuple[str, str]:
+    """``[solver] linear = "auto"``: MUMPS while its memory fits in 80 % of what the nodes have
+    available; beyond it BDDC (one subdomain per rank, the displacement formulation on 2 or more
+    ranks) if its projected memory fits; GAMG otherwise.  ``mumps_MiB``: MUMPS's own estimate from
+    its analysis of the tangent (``fem.mumps_memory``, what a run passes); without it, the fit.
+    Not by speed: measured by ``make scaling`` on 2 ranks BDDC is 1.4-3.7x slower than MUMPS at
+    every size to 8.7e5 DOFs, and GAMG does not converge on the thin-layer scenes (the actuator,
+    the cuff) at any size; on the homogeneous tube GAMG is faster only above about 4.2e5 DOFs
+    (fitted; 9.5e5 in the invocation before, docs/cluster.md).
+    MUMPS's memory is the limit that ends a run.  BDDC's is the actuator's fit, which on the cuff
+    chamber overstates it 2.7-3.1x (``make scaling-large``).  Returns (solver, reason)."""
     limit = AUTO_MEMORY_FRACTION * available_MiB
-    need = solver_memory_MiB("mumps", dofs, ranks)
+    if mumps_MiB is None:
+        need, what = solver_memory_MiB("mumps", dofs, ranks), "projected"
+    else:
+        need, what = mumps_MiB, "analysis-estimated"
     if need <= limit:
-        return "mumps", f"auto: MUMPS, its projected {need / 1024:.1f} GiB fits in {limit / 1024:.1f} GiB"
-    why = f"MUMPS would need about {need / 1024:.1f} GiB of the {limit / 1024:.1f} GiB available"
+        return "mumps", f"auto: MUMPS, its {what} {need / 1024:.1f} GiB fits in {limit / 1024:.1f} GiB"
+    why = f"MUMPS would need about {need / 1024:.1f} GiB ({what}) of the {limit / 1024:.1f} GiB available"
     if not mixed and ranks >= 2:
         bddc = solver_memory_MiB("bddc", dofs, ranks)
         if bddc <= limit:

@@ -73,6 +73,8 @@ def run(rows: list[tuple[str, str, float, int, int]], out: Path, mumps: dict) ->
                 rec.update({k: b.get(k) for k in KEYS})
                 rec["mumps_linear_s_np2"] = m.get("linear_s")
                 rec["mumps_KiB_per_dof_np2"] = m.get("solver_KiB_per_dof")
+                rec["mumps_MiB_np2"] = m.get("solver_MiB_sum")
+                rec["mumps_estimate_MiB_np2"] = m.get("mumps_estimate_MiB_sum")
                 if b["converged"] and "energy_Nmm" in m:
                     rec["energy_diff_vs_mumps_rel"] = abs(b["energy_Nmm"] / m["energy_Nmm"] - 1.0)
             print(json.dumps({k: rec.get(k) for k in ("family", "mesh_size_mm", "ranks", "dofs", "krylov_iterations",
@@ -171,6 +173,25 @@ def crossover_lines(cross: dict) -> list[str]:
     return lines
 
 
+def estimate_lines(recs: list[dict]) -> list[str]:
+    """What ``linear = "auto"`` reads against what the solves took, per row on 2 ranks: MUMPS's analysis
+    estimate (``fem.mumps_memory``) and the actuator's fits (``fem.petsc_options.MEMORY_FITS``)."""
+    from fem.petsc_options import solver_memory_MiB
+
+    lines = ["", "## The memory auto reads, against the memory measured (2 ranks, MiB summed over the ranks)", "",
+             "| family | DOFs | MUMPS measured | MUMPS analysis | analysis / measured | MUMPS fit / measured "
+             "| BDDC measured | BDDC fit / measured |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in recs:
+        m, e = r.get("mumps_MiB_np2"), r.get("mumps_estimate_MiB_np2")
+        if "error" in r or r["ranks"] != 2 or not m or not e:
+            continue
+        n, b = r["dofs"], r["solver_MiB_sum"]
+        fit_m, fit_b = solver_memory_MiB("mumps", n, 2) / m, solver_memory_MiB("bddc", n, 2) / b
+        lines.append(f"| {r['family']} | {n:,} | {m:,.0f} | {e:,.0f} | {e / m:.2f} | {fit_m:.2f} | {b:,.0f} "
+                     f"| {fit_b:.2f} |")
+    return lines
+
+
 def _pair(r: dict) -> str:
     """The time ratio and the memory per DOF against MUMPS, for a row on 2 ranks (MUMPS's ranks)."""
     m_s, m_kib = r.get("mumps_linear_s_np2"), r.get("mumps_KiB_per_dof_np2")
@@ -228,7 +249,7 @@ def large(out: Path, mumps: dict) -> int:
     cross = crossover(recs)
     out.mkdir(parents=True, exist_ok=True)
     md = table(recs).replace("# BDDC on the thin-layer tangents", "# BDDC and MUMPS beyond 2e5 DOFs", 1)
-    md += "\n".join(crossover_lines(cross)) + "\n"
+    md += "\n".join(crossover_lines(cross) + estimate_lines(recs)) + "\n"
     for name, text in (("bddc_large.json", json.dumps({"rows": recs, "crossover": cross}, indent=1)),
                        ("bddc_large.md", md)):
         tmp = out / (name + ".tmp")

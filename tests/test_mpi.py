@@ -267,31 +267,37 @@ def test_bddc_newton_agrees_over_ranks_and_with_mumps(tmp_path):
 @pytest.mark.mpi
 @pytest.mark.slow
 def test_auto_takes_bddc_where_only_its_memory_fits(tmp_path):
-    """[solver] linear = "auto" on the tube (5,772 DOFs), 8 ranks, the node's memory given
-    (SPA_NODE_MEMORY_MIB) between the two solvers' projections: it chooses BDDC, says so in the
-    sidecar, and ends at MUMPS's inner radius to 1e-6.  A node memory that is not a number is
-    refused with one line naming the variable."""
+    """[solver] linear = "auto" on the tube (5,772 DOFs), 8 ranks.  With the node's memory given
+    (SPA_NODE_MEMORY_MIB) as plenty it takes MUMPS and records MUMPS's analysis estimate; with it
+    between that estimate and BDDC's projection it chooses BDDC, says so in the sidecar, and ends
+    at MUMPS's inner radius to 1e-6.  A node memory that is not a number is refused with one line
+    naming the variable."""
     from fem.petsc_options import AUTO_MEMORY_FRACTION, solver_memory_MiB
 
     dofs, ranks = 5772, 8
-    mumps, bddc = (solver_memory_MiB(s, dofs, ranks) / AUTO_MEMORY_FRACTION for s in ("mumps", "bddc"))
-    assert bddc < mumps  # the fits put BDDC below MUMPS on 8 ranks at this size
     scene = tmp_path / "tube_auto.toml"
     scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "tube_neohooke.toml"}"\nname = "tube_auto"\n'
                      '[solver]\nlinear = "auto"\n')
-    out = tmp_path / "auto"
-    proc = run_fem("run", str(scene), "--out", str(out), "--no-render", "--no-fields", "--quiet", ranks=ranks,
-                   cwd=ROOT, env={"SPA_NODE_MEMORY_MIB": f"{(mumps + bddc) / 2:.3f}"})
-    assert proc.returncode == 0, proc.stderr
-    side = json.loads((out / "sidecar.json").read_text())
-    assert side["mesh"]["dofs"] == dofs
+
+    def auto_run(name: str, node_MiB: float) -> tuple[dict, list]:
+        out = tmp_path / name
+        proc = run_fem("run", str(scene), "--out", str(out), "--no-render", "--no-fields", "--quiet", ranks=ranks,
+                       cwd=ROOT, env={"SPA_NODE_MEMORY_MIB": f"{node_MiB:.3f}"})
+        assert proc.returncode == 0, proc.stderr
+        side = json.loads((out / "sidecar.json").read_text())
+        assert side["mesh"]["dofs"] == dofs
+        return side, json.loads((out / "history.json").read_text())["steps"]
+
+    side, mumps_steps = auto_run("mumps", 1e6)
+    assert side["solver"]["linear_choice"].startswith("auto: MUMPS, its analysis-estimated")
+    mumps = side["solver"]["mumps_estimate_MiB"] / AUTO_MEMORY_FRACTION
+    bddc = solver_memory_MiB("bddc", dofs, ranks) / AUTO_MEMORY_FRACTION
+    assert bddc < mumps  # measured: MUMPS's estimate 356 MiB on these 8 ranks, BDDC's fit 54 MiB
+    side, steps = auto_run("bddc", (mumps + bddc) / 2)  # 80 % of it holds BDDC's projection, not MUMPS's estimate
     assert side["solver"]["linear_choice"].startswith(f"auto: BDDC on {ranks} subdomains")
     assert side["solver"]["petsc_options"]["pc_type"] == "bddc"
-    steps = json.loads((out / "history.json").read_text())["steps"]
     assert steps[-1]["t"] == pytest.approx(1.0)
-    proc = cli("run", "cases/tube_neohooke.toml", "--out", str(tmp_path / "mumps"), "--no-render", "--no-fields",
-               "--quiet")
-    radius = json.loads((tmp_path / "mumps" / "history.json").read_text())["steps"][-1]["inner_radius_mm"]
+    radius = mumps_steps[-1]["inner_radius_mm"]
     assert steps[-1]["inner_radius_mm"] == pytest.approx(radius, rel=1e-6)
     bad = run_fem("run", str(scene), "--out", str(tmp_path / "bad"), "--no-render", "--no-fields", "--quiet",
                   cwd=ROOT, env={"SPA_NODE_MEMORY_MIB": "lots"})

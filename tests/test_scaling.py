@@ -104,6 +104,12 @@ def test_auto_chooses_by_the_memory_each_solver_would_need():
     # ... but not for a mixed tangent, nor on one rank (one subdomain is one LU)
     assert choose_linear(1_000_000, available_MiB=m, ranks=256, mixed=True)[0] == "gamg"
     assert choose_linear(1_000_000, available_MiB=mumps_memory_MiB(1_000_000, 1), ranks=1)[0] == "gamg"
+    # a run passes MUMPS's analysis estimate, which replaces the fit: the cuff chamber at 868,941 DOFs was
+    # estimated at 16.8 GiB (17.1 measured) where the actuator's fit says 31 GiB
+    solver, why = choose_linear(868_941, available_MiB=23 * 1024, mumps_MiB=16.8 * 1024)
+    assert solver == "mumps" and why == "auto: MUMPS, its analysis-estimated 16.8 GiB fits in 18.4 GiB"
+    assert choose_linear(868_941, available_MiB=23 * 1024)[0] == "gamg"
+    assert choose_linear(1_000, available_MiB=23 * 1024, mumps_MiB=19 * 1024)[0] != "mumps"  # the estimate rules
 
 
 def test_memory_fit_recovers_a_made_up_law_and_refuses_too_few_points():
@@ -140,7 +146,9 @@ def test_auto_on_a_small_scene_runs_mumps_and_says_so(tmp_path):
     proc = cli("run", str(scene), "--out", str(tmp_path / "r"), "--no-render", "--no-fields", "--quiet")
     assert proc.returncode == 0, proc.stderr
     side = json.loads((tmp_path / "r" / "sidecar.json").read_text())
-    assert side["solver"]["linear_choice"].startswith("auto: MUMPS")
+    est = side["solver"]["mumps_estimate_MiB"]  # MUMPS's analysis of the first tangent (fem.mumps_memory)
+    assert side["solver"]["linear_choice"].startswith(f"auto: MUMPS, its analysis-estimated {est / 1024:.1f} GiB")
+    assert 0 < est < side["memory"]["peak_rss_MiB_sum"]
     assert side["solver"]["petsc_options"]["pc_factor_mat_solver_type"] == "mumps"
     assert side["memory"]["peak_rss_MiB_sum"] > 0
 
