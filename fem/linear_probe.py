@@ -148,17 +148,17 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     }
     if matis_vs_aij is not None:
         rec["matis_vs_aij_rel"] = matis_vs_aij
-    if solver == "mumps":
-        # what linear = "auto" reads (fem.mumps_memory): MUMPS's analysis of the same tangent, at
-        # its default workspace margin, after the measurement so that it cannot move it
-        given = {k: v for k, v in spec.petsc.items() if k.startswith("mat_mumps_") and k != "mat_mumps_icntl_14"}
-        rec["mumps_estimate_MiB_sum"] = round(analysis_memory_MiB(A, given)[0], 1)
     rec["solver_MiB_sum"] = round(rec["rss_peak_MiB_sum"] - rss_before, 1)
     rec["solver_KiB_per_dof"] = round(1024.0 * rec["solver_MiB_sum"] / mech.dofs, 3)
     rec["rss_peak_KiB_per_dof"] = round(1024.0 * rec["rss_peak_MiB_sum"] / mech.dofs, 3)
     for k in options:
         opts.delValue(prefix + k)
     ksp.destroy()
+    if solver == "mumps":
+        # what linear = "auto" reads (fem.mumps_memory): MUMPS's analysis of the same tangent, at
+        # its default workspace margin, after the measurement so that it cannot move it
+        given = {k: v for k, v in spec.petsc.items() if k.startswith("mat_mumps_") and k != "mat_mumps_icntl_14"}
+        rec["mumps_estimate_MiB_sum"] = round(analysis_memory_MiB(A, given)[0], 1)
     return rec
 
 
