@@ -31,7 +31,8 @@ def analysis_memory_MiB(A: PETSc.Mat, options: dict[str, str] | None = None) -> 
     """(sum over the ranks, largest rank) of the memory MUMPS's numeric LU of the assembled ``A``
     would take in core, in MiB, from its analysis alone.  ``options``: MUMPS ICNTL / CNTL
     values as ``{"mat_mumps_icntl_14": "40"}`` (the ones given to the run: the ordering and the
-    workspace margin change the estimate).  Collective on A's communicator; nothing is kept."""
+    workspace margin change the estimate).  Collective on A's communicator; nothing is kept.
+    RuntimeError if the analysis fails."""
     pc = PETSc.PC().create(A.getComm())
     try:
         pc.setOperators(A)
@@ -53,8 +54,8 @@ def analysis_memory_MiB(A: PETSc.Mat, options: dict[str, str] | None = None) -> 
         if lib.MatFactorInfoInitialize(ctypes.addressof(info)) != 0:
             raise RuntimeError("MatFactorInfoInitialize failed")
         ierr = lib.MatLUFactorSymbolic(F.handle, A.handle, row.handle, col.handle, ctypes.addressof(info))
-        if ierr != 0:
-            raise RuntimeError(f"MUMPS's analysis failed (PETSc error {ierr}, INFOG(1) = {F.getMumpsInfog(1)})")
+        if ierr != 0 or F.getMumpsInfog(1) < 0:  # INFOG is global: every rank raises or none
+            raise RuntimeError(f"PETSc error {ierr}, MUMPS INFOG(1) = {F.getMumpsInfog(1)}")
         total, largest = F.getMumpsInfog(17) * MB_TO_MiB, F.getMumpsInfog(16) * MB_TO_MiB
         row.destroy()
         col.destroy()

@@ -123,9 +123,14 @@ class NewtonSolver:
             fpetsc.assemble_matrix(aij, self.dR, bcs)
             aij.assemble()
             given = {k: v for k, v in spec.petsc.items() if k.startswith("mat_mumps_") and k != "mat_mumps_icntl_14"}
-            self.mumps_estimate_MiB = analysis_memory_MiB(aij, given)[0]
+            failed = ""
+            try:
+                self.mumps_estimate_MiB = analysis_memory_MiB(aij, given)[0]
+            except RuntimeError as exc:  # the fit decides; a MUMPS run's own factorization then says what is wrong
+                failed = f" (MUMPS's analysis failed, {exc}: the fit instead)"
             linear, self.linear_choice = choose_linear(dofs, available_memory_MiB(self.comm), ranks=self.comm.size,
                                                        mixed=bool(fields), mumps_MiB=self.mumps_estimate_MiB)
+            self.linear_choice += failed
             spec = dataclasses.replace(spec, linear=linear)
             if self.comm.rank == 0:
                 print(self.linear_choice, flush=True)
