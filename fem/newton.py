@@ -117,8 +117,8 @@ class NewtonSolver:
             dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
             # MUMPS's own estimate for this tangent on these ranks (fem.mumps_memory), with the run's
             # MUMPS options but its default workspace margin: the 80 % that base_petsc_options reserves
-            # is address space that stays untouched (resident growth 1.05-1.10x the estimate at the
-            # default 20 %, 0.72x the estimate at 80 %; docs/cluster.md)
+            # is address space that stays untouched (resident growth 0.96-1.10x the estimate at the
+            # default 20 %, 0.65-0.75x the estimate at 80 %, six sizes; docs/cluster.md)
             aij = fpetsc.create_matrix(self.dR)
             fpetsc.assemble_matrix(aij, self.dR, bcs)
             aij.assemble()
