@@ -207,10 +207,25 @@ def test_unknown_preset_is_rejected():
         law_from_preset("dragon_skin_99")
 
 
+def _relative_cost(f: dict, e: np.ndarray, s: np.ndarray) -> float:
+    """The power-law fit's objective: the sum of squared relative stress errors."""
+    r = (f["a_kPa"] * e ** f["b"] + f["c_kPa"] * e ** f["d"]) / s - 1.0
+    return float(r @ r)
+
+
 @pytest.mark.parametrize("silicone", ["ecoflex_0030", "dragon_skin_10", "dragon_skin_20"])
 def test_measured_presets_are_the_fits_of_their_data_files(silicone):
     """marechal2021 presets: refitting the committed data file (strain >= fit_min_strain)
-    gives back the preset's constants; and the fitted curve stays within the stated error."""
+    gives back the preset's constants; and the fitted curve stays within the stated error.
+
+    The power law's four constants are not all fixed by these data: on EcoFlex 00-30 the relative
+    least squares has two local optima, the preset's one-term curve (c = 0, d then arbitrary) and
+    c = 9.8e-5 kPa at the bound d = 10, 0.056 % lower in cost.  Which one the free fit reaches from
+    its start depends on rounding: one machine kind's CI returned the preset, an AMD EPYC kind the
+    other.  So for the power law the test holds what the data do fix, on any machine: with the
+    preset's exponents, the (convex) non-negative fit of a and c gives back the preset's a and c;
+    and the preset's exponents are the optimum of the one- or two-term fit (the free fit finds
+    no cost more than 0.1 % below the preset's)."""
     from pathlib import Path
 
     from materials.fit import fit_power_law, fit_yeoh, read_curve
@@ -221,9 +236,16 @@ def test_measured_presets_are_the_fits_of_their_data_files(silicone):
         e, s = read_curve(Path("materials/data") / p["data"])
         keep = e >= p["fit_min_strain"]
         if law == "power_law":
-            fit = fit_power_law(e[keep], s[keep])
-            for k in ("a_kPa", "b", "c_kPa", "d"):
-                assert fit[k] == pytest.approx(p[k], rel=1e-4, abs=1e-6), (name, k)
+            ek, sk = e[keep], s[keep]
+
+            linear = fit_power_law(ek, sk, b=p["b"], d=p["d"])
+            for k in ("a_kPa", "c_kPa"):
+                assert linear[k] == pytest.approx(p[k], rel=1e-4, abs=1e-6), (name, k)
+            free = fit_power_law(ek, sk)
+            assert _relative_cost(free, ek, sk) > (1 - 1e-3) * _relative_cost(p, ek, sk), (name, free)
+            if free["c_kPa"] > 1e-6 and p["c_kPa"] > 1e-6:  # both two-term: the same curve
+                for k in ("a_kPa", "b", "c_kPa", "d"):
+                    assert free[k] == pytest.approx(p[k], rel=1e-4), (name, k)
             model = p["a_kPa"] * e ** p["b"] + p["c_kPa"] * e ** p["d"]
         else:
             fit = fit_yeoh(e[keep], s[keep])
