@@ -155,10 +155,9 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
         opts.delValue(prefix + k)
     ksp.destroy()
     if solver == "mumps":
-        # what linear = "auto" reads (fem.mumps_memory): MUMPS's analysis of the same tangent, at
-        # its default workspace margin, after the measurement so that it cannot move it
-        given = {k: v for k, v in spec.petsc.items() if k.startswith("mat_mumps_") and k != "mat_mumps_icntl_14"}
-        rec["mumps_estimate_MiB_sum"] = round(analysis_memory_MiB(A, given)[0], 1)
+        # what linear = "auto" reads (fem.mumps_memory): MUMPS's analysis of the same tangent, after
+        # the measurement so that it cannot move it, and after the probe's options left the database
+        rec["mumps_estimate_MiB_sum"] = round(analysis_memory_MiB(A, spec.petsc)[0], 1)
     return rec
 
 

@@ -9,8 +9,7 @@ GiB, and the factorization took 17.1 GiB (docs/cluster.md).  The analysis costs 
 factorization (6.6 s against 97 s there).
 
 petsc4py 3.18 has no ``Mat.factorSymbolicLU`` for MUMPS (NotImplementedError), so
-MatLUFactorSymbolic is called from the libpetsc petsc4py loaded, as
-``fem.petsc_options.unused_petsc_options`` calls PetscOptionsUsed.
+MatLUFactorSymbolic is called from the libpetsc petsc4py loaded (``fem.petsc_options.libpetsc``).
 """
 
 from __future__ import annotations
@@ -19,28 +18,30 @@ import ctypes
 
 from petsc4py import PETSc
 
+from .petsc_options import libpetsc
+
 MB_TO_MiB = 1e6 / 2**20
 
 
-def _libpetsc() -> ctypes.CDLL:
-    major, minor, _ = PETSc.Sys.getVersion()
-    return ctypes.CDLL(f"libpetsc_real.so.{major}.{minor}")
-
-
-def analysis_memory_MiB(A: PETSc.Mat, options: dict[str, str] | None = None) -> tuple[float, float]:
+def analysis_memory_MiB(A: PETSc.Mat, petsc: dict[str, str] | None = None) -> tuple[float, float]:
     """(sum over the ranks, largest rank) of the memory MUMPS's numeric LU of the assembled ``A``
-    would take in core, in MiB, from its analysis alone.  ``options``: MUMPS ICNTL / CNTL
-    values as ``{"mat_mumps_icntl_14": "40"}`` (the ones given to the run: the ordering and the
-    workspace margin change the estimate).  Collective on A's communicator; nothing is kept.
-    RuntimeError if the analysis fails."""
+    would take in core, in MiB, from its analysis alone.  ``petsc``: the run's PETSc options
+    (``[solver] petsc``, ``--petsc``); their MUMPS ICNTL / CNTL keys (``mat_mumps_icntl_7``, ...) go
+    into the analysis, since the ordering changes the estimate, all but ICNTL(14).  That is the
+    workspace margin: the estimate is taken at MUMPS's default 20 %, not at the 80 % the runs
+    reserve, which is address space that stays untouched (resident growth 0.96-1.10x the estimate
+    at 20 %, 0.65-0.75x at 80 %, six sizes; docs/cluster.md).  Collective on A's communicator;
+    nothing is kept.  RuntimeError if the analysis fails."""
+    options = {k: v for k, v in (petsc or {}).items() if k.startswith("mat_mumps_") and k != "mat_mumps_icntl_14"}
     pc = PETSc.PC().create(A.getComm())
+    row = col = None
     try:
         pc.setOperators(A)
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
         pc.setFactorSetUpSolverType()
         F = pc.getFactorMatrix()
-        for key, value in (options or {}).items():
+        for key, value in options.items():
             kind, _, number = key.removeprefix("mat_mumps_").partition("_")
             if kind == "icntl":
                 F.setMumpsIcntl(int(number), int(value))
@@ -48,7 +49,7 @@ def analysis_memory_MiB(A: PETSc.Mat, options: dict[str, str] | None = None) -> 
                 F.setMumpsCntl(int(number), float(value))
         row, col = A.getOrdering("natural")  # MUMPS orders by itself (ICNTL(7)); PETSc wants the two
         info = (ctypes.c_double * 64)()  # MatFactorInfo: a struct of PetscReal, fewer than 64
-        lib = _libpetsc()
+        lib = libpetsc()
         lib.MatFactorInfoInitialize.argtypes = [ctypes.c_void_p]
         lib.MatLUFactorSymbolic.argtypes = [ctypes.c_void_p] * 5
         if lib.MatFactorInfoInitialize(ctypes.addressof(info)) != 0:
@@ -57,8 +58,8 @@ def analysis_memory_MiB(A: PETSc.Mat, options: dict[str, str] | None = None) -> 
         if ierr != 0 or F.getMumpsInfog(1) < 0:  # INFOG is global: every rank raises or none
             raise RuntimeError(f"PETSc error {ierr}, MUMPS INFOG(1) = {F.getMumpsInfog(1)}")
         total, largest = F.getMumpsInfog(17) * MB_TO_MiB, F.getMumpsInfog(16) * MB_TO_MiB
-        row.destroy()
-        col.destroy()
     finally:
-        pc.destroy()
+        for obj in (row, col, pc):
+            if obj is not None:
+                obj.destroy()
     return total, largest

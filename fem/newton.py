@@ -115,17 +115,14 @@ class NewtonSolver:
         if spec.linear == "auto":  # by memory: MUMPS while it fits, then BDDC, GAMG (fem.petsc_options.choose_linear)
             V = u.function_space
             dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
-            # MUMPS's own estimate for this tangent on these ranks (fem.mumps_memory), with the run's
-            # MUMPS options but its default workspace margin: the 80 % that base_petsc_options reserves
-            # is address space that stays untouched (resident growth 0.96-1.10x the estimate at the
-            # default 20 %, 0.65-0.75x the estimate at 80 %, six sizes; docs/cluster.md)
+            # MUMPS's own estimate for this tangent on these ranks (fem.mumps_memory); the matrix
+            # assembled for it becomes the run's tangent matrix unless BDDC is chosen
             aij = fpetsc.create_matrix(self.dR)
             fpetsc.assemble_matrix(aij, self.dR, bcs)
             aij.assemble()
-            given = {k: v for k, v in spec.petsc.items() if k.startswith("mat_mumps_") and k != "mat_mumps_icntl_14"}
             failed = ""
             try:
-                self.mumps_estimate_MiB = analysis_memory_MiB(aij, given)[0]
+                self.mumps_estimate_MiB = analysis_memory_MiB(aij, spec.petsc)[0]
             except RuntimeError as exc:  # the fit decides; a MUMPS run's own factorization then says what is wrong
                 failed = f" (MUMPS's analysis failed, {exc}: the fit instead)"
             linear, self.linear_choice = choose_linear(dofs, available_memory_MiB(self.comm), ranks=self.comm.size,

@@ -3,6 +3,7 @@ and ``--petsc`` override, and the check that PETSc read every key given (typos a
 
 from __future__ import annotations
 
+import ctypes
 import functools
 from collections.abc import Callable
 from typing import Any
@@ -194,8 +195,6 @@ def unused_petsc_options(prefix: str, keys: list[str]) -> list[str]:
     used = _options_used()
     if used is None or not keys:
         return []
-    import ctypes
-
     out = []
     for k in keys:
         flag = ctypes.c_int(0)
@@ -205,12 +204,15 @@ def unused_petsc_options(prefix: str, keys: list[str]) -> list[str]:
 
 
 @functools.cache
-def _options_used() -> Callable | None:
-    import ctypes
-
+def libpetsc() -> ctypes.CDLL:
+    """The libpetsc petsc4py loaded, for the calls petsc4py 3.18 does not expose (OSError if absent)."""
     major, minor, _ = PETSc.Sys.getVersion()
+    return ctypes.CDLL(f"libpetsc_real.so.{major}.{minor}")
+
+
+def _options_used() -> Callable | None:
     try:
-        lib = ctypes.CDLL(f"libpetsc_real.so.{major}.{minor}")
+        lib = libpetsc()
     except OSError:
         return None
     f = lib.PetscOptionsUsed

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from studies.scaling import fit_power, probe
+from studies.sweep import write_if_changed
 
 TUBE = ("tube", "cases/tube_neohooke.toml")
 ACTUATOR = ("bending", "cases/bending/8-10-16_dragon_skin_10_free.toml")
@@ -236,9 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     md = table(recs) + memory_table(mem)
     for name, text in (("bddc.json", json.dumps(recs, indent=1)), ("bddc_memory.json", json.dumps(mem, indent=1)),
                        ("bddc.md", md)):
-        tmp = args.out / (name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(args.out / name)
+        write_if_changed(args.out / name, text)
     print(md)
     failed = [r for pts in mem["points"].values() for r in pts if r.get("error")]
     return 0 if all("error" not in r for r in recs) and not failed else 1
@@ -252,9 +251,7 @@ def large(out: Path, mumps: dict) -> int:
     md += "\n".join(crossover_lines(cross) + estimate_lines(recs)) + "\n"
     for name, text in (("bddc_large.json", json.dumps({"rows": recs, "crossover": cross}, indent=1)),
                        ("bddc_large.md", md)):
-        tmp = out / (name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(out / name)
+        write_if_changed(out / name, text)
     print(md)
     return 0 if all("error" not in r for r in recs) else 1
 

@@ -237,7 +237,6 @@ def test_measured_presets_are_the_fits_of_their_data_files(silicone):
         keep = e >= p["fit_min_strain"]
         if law == "power_law":
             ek, sk = e[keep], s[keep]
-
             linear = fit_power_law(ek, sk, b=p["b"], d=p["d"])
             for k in ("a_kPa", "c_kPa"):
                 assert linear[k] == pytest.approx(p[k], rel=1e-4, abs=1e-6), (name, k)
