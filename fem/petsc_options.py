@@ -48,8 +48,15 @@ def bddc_options() -> dict[str, Any]:
       the multiplicity: the actuator at 4 mm took 22 / 36 / 54 iterations on 2 / 4 / 8
       subdomains against 41 / 60 / 162 or none.  PETSc factors those Schur complements as
       symmetric positive definite unless told otherwise (``sub_schurs_*``): on this tangent that
-      Cholesky hit a zero pivot, so they are factored by LU."""
-    return {"ksp_type": "fgmres", "ksp_gmres_restart": 300, "ksp_pc_side": "right",
+      Cholesky hit a zero pivot, so they are factored by LU;
+    - classical Gram-Schmidt with a second pass where it is needed (``ksp_gmres_cgs_refinement_type``;
+      PETSc's default is one pass, never refined).  The Krylov basis lost its orthogonality on the
+      actuator at 4 mm on 8 subdomains: FGMRES stagnated at a true residual of 2e-7 and took
+      85-300 iterations from one run to the next (300 = not converged in 4 of 8 runs), where the
+      refined basis takes 66 in every run.  On 2 and 4 subdomains, and on the cuff chamber, the
+      counts are unchanged (21 / 43-44, 21 / 30)."""
+    return {"ksp_type": "fgmres", "ksp_gmres_restart": 300, "ksp_gmres_cgs_refinement_type": "refine_ifneeded",
+            "ksp_pc_side": "right",
             "ksp_norm_type": "unpreconditioned", "ksp_rtol": 1e-8, "ksp_max_it": 300, "pc_type": "bddc",
             "pc_bddc_symmetric": 0, "pc_bddc_corner_selection": 1, "pc_bddc_use_faces": 1,
             "pc_bddc_dirichlet_pc_factor_mat_solver_type": "mumps",

@@ -77,6 +77,28 @@ def test_bddc_subdomain_matrices_sum_to_the_tangent_and_solve_it(tmp_path):
 
 
 @pytest.mark.mpi
+def test_bddc_on_eight_subdomains_of_the_actuator_converges_every_run(tmp_path):
+    """The actuator at 4 mm on 8 subdomains (oversubscribed), twice.  With classical Gram-Schmidt
+    unrefined (PETSc's default) the basis lost its orthogonality here: FGMRES stagnated at a true
+    residual of 2e-7 and took 85, 96, 131, 214, 254, 284, 300 and 300 iterations in eight runs
+    (300 = not converged), so two runs both under 100 had odds of about 1 in 16.  With the
+    refinement of fem.petsc_options.bddc_options both take 66.  The energy du . R against MUMPS's
+    on 2 ranks: 1e-5, as on 2 subdomains."""
+    case = "cases/bending/8-10-16_dragon_skin_10_free.toml"
+    recs = []
+    for i, (solver, ranks) in enumerate((("mumps", 2), ("bddc", 8), ("bddc", 8))):
+        path = tmp_path / f"{i}.json"
+        proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), ranks=ranks,
+                       module="fem.linear_probe")
+        assert proc.returncode == 0, proc.stderr
+        recs.append(json.loads(path.read_text()))
+    m, *b = recs
+    assert all(r["converged"] and r["krylov_iterations"] < 100 and r["residual_rel"] < 1e-6 for r in b)
+    assert abs(b[0]["krylov_iterations"] - b[1]["krylov_iterations"]) <= 5
+    assert all(r["energy_Nmm"] == pytest.approx(m["energy_Nmm"], rel=1e-5) for r in b)
+
+
+@pytest.mark.mpi
 def test_quick_scaling_writes_its_record(tmp_path):
     out = _quick_study("scaling", tmp_path)
     rows = json.loads((out / "linear_series.json").read_text())
