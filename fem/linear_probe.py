@@ -53,8 +53,8 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     from materials.resolve import resolve_material
 
     from .errors import SceneError
-    from .matis import assemble_matis, dof_coordinates
-    from .mumps_memory import analysis_memory_MiB
+    from .matis import SubdomainTangent, dof_coordinates
+    from .mumps_memory import analysis_memory_MiB, subdomain_memory_MiB
     from .newton import field_split, rigid_body_modes
     from .output import versions
     from .petsc_options import base_petsc_options
@@ -87,7 +87,8 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     A.assemble()
     matis_vs_aij = None
     if solver == "bddc":
-        A_aij, A = A, assemble_matis(dR, mech.u.function_space, mech.bcs)
+        tangent = SubdomainTangent(dR, mech.u.function_space, mech.bcs)
+        A_aij, A = A, tangent.assemble()
         # The subdomain matrices must sum to the assembled tangent: K x, both ways, on a random x.
         xr, y1, y2 = A_aij.createVecRight(), A_aij.createVecLeft(), A_aij.createVecLeft()
         xr.setRandom()
@@ -158,6 +159,10 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
         # what linear = "auto" reads (fem.mumps_memory): MUMPS's analysis of the same tangent, after
         # the measurement so that it cannot move it, and after the probe's options left the database
         rec["mumps_estimate_MiB_sum"] = round(analysis_memory_MiB(A, spec.petsc)[0], 1)
+    elif solver == "bddc":
+        # what linear = "auto" reads for BDDC: MUMPS's analysis of the subdomain factorizations
+        rec["bddc_estimate_MiB_sum"] = round(
+            subdomain_memory_MiB(A, tangent.interface_blocks, tangent.block_size, spec.petsc)[0], 1)
     return rec
 
 

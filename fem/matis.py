@@ -73,6 +73,9 @@ class SubdomainTangent:
         count.scatter_forward()
         multiplicity = count.array.copy()
         keep = np.flatnonzero(touched).astype(PETSc.IntType)
+        # the subdomain's interface: its block dofs that another subdomain holds too (in the kept numbering)
+        self.interface_blocks = np.flatnonzero(multiplicity[keep] > 1.5).astype(PETSc.IntType)
+        self.block_size = bs
         self._keep = PETSc.IS().createBlock(bs, keep, comm=PETSc.COMM_SELF)
         lg = PETSc.LGMap().create(gidx[keep], bsize=bs, comm=comm)
         self.matrix = PETSc.Mat().createIS([(n, N), (n, N)], lgmapr=lg, lgmapc=lg, comm=comm)

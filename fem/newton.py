@@ -27,8 +27,14 @@ from scenes import SolverSpec
 
 from .errors import SceneError
 from .matis import SubdomainTangent
-from .mumps_memory import analysis_memory_MiB
-from .petsc_options import available_memory_MiB, base_petsc_options, choose_linear, unused_petsc_options
+from .mumps_memory import analysis_memory_MiB, subdomain_memory_MiB
+from .petsc_options import (
+    available_memory_MiB,
+    base_petsc_options,
+    choose_linear,
+    solver_memory_MiB,
+    unused_petsc_options,
+)
 from .quadrature import points as quadrature_points
 
 _SOLVER_COUNT = [0]
@@ -111,7 +117,9 @@ class NewtonSolver:
         self.dR = fem.form(dR, jit_params=jit_params or {})
         self.linear_choice = ""
         self.mumps_estimate_MiB: float | None = None  # MUMPS's analysis, for linear = "auto"
+        self.bddc_estimate_MiB: float | None = None  # and of BDDC's subdomains, if MUMPS does not fit
         aij: PETSc.Mat | None = None
+        self.subdomains: SubdomainTangent | None = None  # BDDC's subdomain matrices (fem.matis)
         if spec.linear == "auto":  # by memory: MUMPS while it fits, then BDDC, GAMG (fem.petsc_options.choose_linear)
             V = u.function_space
             dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
@@ -126,7 +134,9 @@ class NewtonSolver:
             except RuntimeError as exc:  # the fit decides; a MUMPS run's own factorization then says what is wrong
                 failed = f" (MUMPS's analysis failed, {exc}: the fit instead)"
             linear, self.linear_choice = choose_linear(dofs, available_memory_MiB(self.comm), ranks=self.comm.size,
-                                                       mixed=bool(fields), mumps_MiB=self.mumps_estimate_MiB)
+                                                       mixed=bool(fields), mumps_MiB=self.mumps_estimate_MiB,
+                                                       bddc_MiB=lambda: self._bddc_estimate(u.function_space, bcs,
+                                                                                            spec.petsc))
             self.linear_choice += failed
             spec = dataclasses.replace(spec, linear=linear)
             if self.comm.rank == 0:
@@ -138,19 +148,21 @@ class NewtonSolver:
         # where; _cut_where is the cell of the last halved update of the current solve
         self.locator: Any = None
         self._cut_where = ""
-        self.subdomains: SubdomainTangent | None = None
         if spec.linear == "bddc":
             if fields:
                 # the scene reader refuses this (scenes/load.py); a scene built in code is not read
                 raise SceneError("scene.solver.linear = 'bddc': the displacement formulation only (this unknown "
                                  "is mixed; its tangent takes linear = 'mumps' or 'gamg')")
-            # BDDC's operator is the sum of the ranks' subdomain (Neumann) matrices (fem.matis)
-            self.subdomains = SubdomainTangent(self.dR, u.function_space, bcs)
+            # BDDC's operator is the sum of the ranks' subdomain (Neumann) matrices (fem.matis); auto's
+            # estimate built them already
+            if self.subdomains is None:
+                self.subdomains = SubdomainTangent(self.dR, u.function_space, bcs)
             self.A = self.subdomains.matrix
             if aij is not None:
                 aij.destroy()
         else:
             self.A = aij if aij is not None else fpetsc.create_matrix(self.dR)
+            self.subdomains = None  # built for auto's estimate, not chosen
         self.b = fpetsc.create_vector(self.R)
         self.x = self.u.vector.copy()
         # the owned Dirichlet dofs, and a work vector for (x - g) on them (_lifting_needed)
@@ -170,6 +182,20 @@ class NewtonSolver:
         self.snes: PETSc.SNES | None = None
         self._later_checked = False  # MUMPS / multigrid / viewer keys: checked once, after the first solve
         self.reset()
+
+    def _bddc_estimate(self, V: fem.FunctionSpace, bcs: list, petsc: dict[str, str]) -> float:
+        """BDDC's memory on this tangent and these ranks for ``linear = "auto"`` (MiB, summed): the
+        subdomain matrices assembled (kept, should BDDC be chosen) and MUMPS's analysis of their
+        factorizations (``fem.mumps_memory.subdomain_memory_MiB``).  The fit if the analysis fails."""
+        self.subdomains = SubdomainTangent(self.dR, V, bcs)
+        matrix = self.subdomains.assemble()
+        try:
+            self.bddc_estimate_MiB = subdomain_memory_MiB(matrix, self.subdomains.interface_blocks,
+                                                          self.subdomains.block_size, petsc)[0]
+        except RuntimeError:
+            dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
+            return solver_memory_MiB("bddc", dofs, self.comm.size)
+        return self.bddc_estimate_MiB
 
     def reset(self) -> None:
         """A fresh SNES/KSP: after a failed step the factorization may hold garbage."""

@@ -14,8 +14,12 @@ from scenes import SolverSpec
 
 from .errors import SceneError
 
+# GMRES with classical Gram-Schmidt refined where needed (PETSc's default never refines): over a
+# 300-vector basis the unrefined one lost orthogonality (bddc_options); with GAMG on the actuator's
+# tangent at 4 mm the residual after 300 iterations fell from 6.8e-4 to 6.1e-5 with it (566 to
+# converge), and the tube's counts stayed 82 / 86 at 1.6 / 0.8 mm.
 KRYLOV: dict[str, Any] = {"ksp_type": "gmres", "ksp_pc_side": "right", "ksp_rtol": 1e-8, "ksp_max_it": 300,
-                          "ksp_gmres_restart": 300}
+                          "ksp_gmres_restart": 300, "ksp_gmres_cgs_refinement_type": "refine_ifneeded"}
 
 
 def gamg_options(prefix: str = "", threshold: float = 0.05) -> dict[str, Any]:
@@ -135,17 +139,22 @@ def mumps_memory_MiB(dofs: int, ranks: int = 2) -> float:
 
 
 def choose_linear(dofs: int, available_MiB: float, ranks: int = 2, mixed: bool = False,
-                  mumps_MiB: float | None = None) -> tuple[str, str]:
+                  mumps_MiB: float | None = None, bddc_MiB: Callable[[], float] | None = None) -> tuple[str, str]:
     """``[solver] linear = "auto"``: MUMPS while its memory fits in 80 % of what the nodes have
     available; beyond it BDDC (one subdomain per rank, the displacement formulation on 2 or more
-    ranks) if its projected memory fits; GAMG otherwise.  ``mumps_MiB``: MUMPS's own estimate from
-    its analysis of the tangent (``fem.mumps_memory``, what a run passes); without it, the fit.
+    ranks) if its memory fits; GAMG otherwise.  ``mumps_MiB``: MUMPS's own estimate from its
+    analysis of the tangent (``fem.mumps_memory.analysis_memory_MiB``, what a run passes); without
+    it, the fit.  ``bddc_MiB``: called only if MUMPS does not fit, BDDC's estimate from MUMPS's
+    analysis of its subdomain factorizations (``fem.mumps_memory.subdomain_memory_MiB``); without
+    it, the fit.
     Not by speed: measured by ``make scaling`` on 2 ranks BDDC is 1.4-3.7x slower than MUMPS at
     every size to 8.7e5 DOFs, and GAMG does not converge on the thin-layer scenes (the actuator,
     the cuff) at any size; on the homogeneous tube GAMG is faster only above about 4.2e5 DOFs
     (fitted; 9.5e5 in the invocation before, docs/cluster.md).
-    MUMPS's memory is the limit that ends a run.  BDDC's is the actuator's fit, which on the cuff
-    chamber overstates it 2.7-3.1x (``make scaling-large``).  Returns (solver, reason)."""
+    MUMPS's memory is the limit that ends a run.  The analyses read 0.91-1.04x (MUMPS) and
+    0.84-0.98x (BDDC, from 8e4 DOFs) of the resident growth measured, on the actuator and the cuff
+    chamber alike, where the actuator's fits overstate the cuff chamber 1.8-3.1x (docs/cluster.md);
+    the 80 % leaves the rest of the node for that.  Returns (solver, reason)."""
     limit = AUTO_MEMORY_FRACTION * available_MiB
     if mumps_MiB is None:
         need, what = solver_memory_MiB("mumps", dofs, ranks), "projected"
@@ -155,10 +164,13 @@ def choose_linear(dofs: int, available_MiB: float, ranks: int = 2, mixed: bool =
         return "mumps", f"auto: MUMPS, its {what} {need / 1024:.1f} GiB fits in {limit / 1024:.1f} GiB"
     why = f"MUMPS would need about {need / 1024:.1f} GiB ({what}) of the {limit / 1024:.1f} GiB available"
     if not mixed and ranks >= 2:
-        bddc = solver_memory_MiB("bddc", dofs, ranks)
+        if bddc_MiB is None:
+            bddc, bwhat = solver_memory_MiB("bddc", dofs, ranks), "projected"
+        else:
+            bddc, bwhat = bddc_MiB(), "analysis-estimated"
         if bddc <= limit:
-            return "bddc", f"auto: BDDC on {ranks} subdomains ({bddc / 1024:.1f} GiB projected), {why}"
-        why += f", BDDC about {bddc / 1024:.1f} GiB"
+            return "bddc", f"auto: BDDC on {ranks} subdomains ({bddc / 1024:.1f} GiB {bwhat}), {why}"
+        why += f", BDDC about {bddc / 1024:.1f} GiB ({bwhat})"
     return "gamg", f"auto: GAMG, {why}"
 
 

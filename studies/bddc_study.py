@@ -55,7 +55,8 @@ LARGE = ([(*ACTUATOR, h, 2, 1) for h in (1.4, 1.0, 0.7)]
 MEMORY = (ACTUATOR[1], (1.4, 1.0), (2, 4, 8))
 QUICK_MEMORY = (TUBE[1], (2.4, 1.6), (2, 4))
 KEYS = ("dofs", "ranks", "krylov_iterations", "converged", "residual_rel", "energy_Nmm", "setup_s", "solve_s",
-        "linear_s", "solver_KiB_per_dof", "solver_MiB_sum", "rss_peak_MiB_max_rank", "matis_vs_aij_rel")
+        "linear_s", "solver_KiB_per_dof", "solver_MiB_sum", "rss_peak_MiB_max_rank", "matis_vs_aij_rel",
+        "bddc_estimate_MiB_sum")
 
 
 def run(rows: list[tuple[str, str, float, int, int]], out: Path, mumps: dict) -> list[dict]:
@@ -175,21 +176,24 @@ def crossover_lines(cross: dict) -> list[str]:
 
 
 def estimate_lines(recs: list[dict]) -> list[str]:
-    """What ``linear = "auto"`` reads against what the solves took, per row on 2 ranks: MUMPS's analysis
-    estimate (``fem.mumps_memory``) and the actuator's fits (``fem.petsc_options.MEMORY_FITS``)."""
+    """What ``linear = "auto"`` reads against what the solves took, per row on 2 ranks: MUMPS's analyses
+    (``fem.mumps_memory``: of the tangent, and of BDDC's subdomain factorizations) and the actuator's
+    fits (``fem.petsc_options.MEMORY_FITS``)."""
     from fem.petsc_options import solver_memory_MiB
 
     lines = ["", "## The memory auto reads, against the memory measured (2 ranks, MiB summed over the ranks)", "",
              "| family | DOFs | MUMPS measured | MUMPS analysis | analysis / measured | MUMPS fit / measured "
-             "| BDDC measured | BDDC fit / measured |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| BDDC measured | BDDC analysis | analysis / measured | BDDC fit / measured |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in recs:
         m, e = r.get("mumps_MiB_np2"), r.get("mumps_estimate_MiB_np2")
         if "error" in r or r["ranks"] != 2 or not m or not e:
             continue
-        n, b = r["dofs"], r["solver_MiB_sum"]
+        n, b, eb = r["dofs"], r["solver_MiB_sum"], r.get("bddc_estimate_MiB_sum")
         fit_m, fit_b = solver_memory_MiB("mumps", n, 2) / m, solver_memory_MiB("bddc", n, 2) / b
+        est_b = f"{eb:,.0f} | {eb / b:.2f}" if eb else "- | -"
         lines.append(f"| {r['family']} | {n:,} | {m:,.0f} | {e:,.0f} | {e / m:.2f} | {fit_m:.2f} | {b:,.0f} "
-                     f"| {fit_b:.2f} |")
+                     f"| {est_b} | {fit_b:.2f} |")
     return lines
 
 
@@ -234,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     recs = run(QUICK if args.quick else ROWS, args.out, mumps)
     mem = memory_series(QUICK_MEMORY if args.quick else MEMORY, recs, mumps, args.out)
     args.out.mkdir(parents=True, exist_ok=True)
-    md = table(recs) + memory_table(mem)
+    md = table(recs) + memory_table(mem) + "\n".join(estimate_lines(recs)) + "\n"
     for name, text in (("bddc.json", json.dumps(recs, indent=1)), ("bddc_memory.json", json.dumps(mem, indent=1)),
                        ("bddc.md", md)):
         write_if_changed(args.out / name, text)

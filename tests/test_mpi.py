@@ -269,10 +269,11 @@ def test_bddc_newton_agrees_over_ranks_and_with_mumps(tmp_path):
 def test_auto_takes_bddc_where_only_its_memory_fits(tmp_path):
     """[solver] linear = "auto" on the tube (5,772 DOFs), 8 ranks.  With the node's memory given
     (SPA_NODE_MEMORY_MIB) as plenty it takes MUMPS and records MUMPS's analysis estimate; with it
-    between that estimate and BDDC's projection it chooses BDDC, says so in the sidecar, and ends
-    at MUMPS's inner radius to 1e-6.  A node memory that is not a number is refused with one line
-    naming the variable."""
-    from fem.petsc_options import AUTO_MEMORY_FRACTION, solver_memory_MiB
+    between that estimate and BDDC's (the probe's, from MUMPS's analysis of the subdomain
+    factorizations) it chooses BDDC, records the same BDDC estimate, says so in the sidecar, and
+    ends at MUMPS's inner radius to 1e-6.  A node memory that is not a number is refused with one
+    line naming the variable."""
+    from fem.petsc_options import AUTO_MEMORY_FRACTION
 
     dofs, ranks = 5772, 8
     scene = tmp_path / "tube_auto.toml"
@@ -290,11 +291,18 @@ def test_auto_takes_bddc_where_only_its_memory_fits(tmp_path):
 
     side, mumps_steps = auto_run("mumps", 1e6)
     assert side["solver"]["linear_choice"].startswith("auto: MUMPS, its analysis-estimated")
+    assert side["solver"]["bddc_estimate_MiB"] is None  # not asked for where MUMPS fits
     mumps = side["solver"]["mumps_estimate_MiB"] / AUTO_MEMORY_FRACTION
-    bddc = solver_memory_MiB("bddc", dofs, ranks) / AUTO_MEMORY_FRACTION
-    assert bddc < mumps  # measured: MUMPS's estimate 356 MiB on these 8 ranks, BDDC's fit 54 MiB
-    side, steps = auto_run("bddc", (mumps + bddc) / 2)  # 80 % of it holds BDDC's projection, not MUMPS's estimate
+    probe = run_fem("cases/tube_neohooke.toml", "--mesh-size-mm", "1.6", "--solver", "bddc", "--json",
+                    str(tmp_path / "bddc.json"), ranks=ranks, module="fem.linear_probe")
+    assert probe.returncode == 0, probe.stderr
+    estimate = json.loads((tmp_path / "bddc.json").read_text())["bddc_estimate_MiB_sum"]
+    bddc = estimate / AUTO_MEMORY_FRACTION
+    assert bddc < mumps  # measured: MUMPS's estimate 356 MiB on these 8 ranks, BDDC's 28 MiB
+    side, steps = auto_run("bddc", (mumps + bddc) / 2)  # 80 % of it holds BDDC's estimate, not MUMPS's
     assert side["solver"]["linear_choice"].startswith(f"auto: BDDC on {ranks} subdomains")
+    assert "analysis-estimated" in side["solver"]["linear_choice"]
+    assert side["solver"]["bddc_estimate_MiB"] == pytest.approx(estimate, abs=0.06)  # the probe rounds to 0.1
     assert side["solver"]["petsc_options"]["pc_type"] == "bddc"
     assert steps[-1]["t"] == pytest.approx(1.0)
     radius = mumps_steps[-1]["inner_radius_mm"]

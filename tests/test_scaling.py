@@ -99,6 +99,25 @@ def test_bddc_on_eight_subdomains_of_the_actuator_converges_every_run(tmp_path):
 
 
 @pytest.mark.mpi
+def test_memory_estimates_read_the_memory_measured_on_both_families(tmp_path):
+    """What linear = "auto" reads against the resident growth of the solve: MUMPS's analysis of the
+    tangent on 1 and 2 ranks, and its analysis of BDDC's subdomain factorizations on 2, each within
+    0.7-1.3x on the actuator and the cuff chamber (measured 0.8-1.03x here).  On 1 rank the
+    analysis once took PETSc's natural ordering (3.1x the memory on the cuff chamber at 2 mm); the
+    actuator's BDDC fit reads the cuff chamber at 4 mm 1.66x."""
+    for case in ("cases/bending/8-10-16_dragon_skin_10_free.toml", "cases/cuff/base_cycle.toml"):
+        for solver, ranks, key in (("mumps", 1, "mumps_estimate_MiB_sum"), ("mumps", 2, "mumps_estimate_MiB_sum"),
+                                   ("bddc", 2, "bddc_estimate_MiB_sum")):
+            path = tmp_path / f"{solver}{ranks}.json"
+            proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), ranks=ranks,
+                           module="fem.linear_probe")
+            assert proc.returncode == 0, proc.stderr
+            rec = json.loads(path.read_text())
+            ratio = rec[key] / rec["solver_MiB_sum"]
+            assert 0.7 < ratio < 1.3, (case, solver, ranks, rec[key], rec["solver_MiB_sum"])
+
+
+@pytest.mark.mpi
 def test_quick_scaling_writes_its_record(tmp_path):
     out = _quick_study("scaling", tmp_path)
     rows = json.loads((out / "linear_series.json").read_text())
@@ -132,6 +151,19 @@ def test_auto_chooses_by_the_memory_each_solver_would_need():
     assert solver == "mumps" and why == "auto: MUMPS, its analysis-estimated 16.8 GiB fits in 18.4 GiB"
     assert choose_linear(868_941, available_MiB=23 * 1024)[0] == "gamg"
     assert choose_linear(1_000, available_MiB=23 * 1024, mumps_MiB=19 * 1024)[0] != "mumps"  # the estimate rules
+    # BDDC's estimate is asked for only where MUMPS does not fit; the cuff chamber at 868,941 DOFs took 15.5 GiB
+    # with BDDC, where the actuator's fit says 48 GiB: with 20 GiB (16 usable) BDDC, not GAMG
+    asked = []
+
+    def bddc_estimate() -> float:
+        asked.append(1)
+        return 15.0 * 1024
+
+    assert choose_linear(868_941, available_MiB=23 * 1024, mumps_MiB=16.8 * 1024, bddc_MiB=bddc_estimate)[0] == "mumps"
+    assert not asked
+    solver, why = choose_linear(868_941, available_MiB=20 * 1024, mumps_MiB=16.8 * 1024, bddc_MiB=bddc_estimate)
+    assert solver == "bddc" and asked and why.startswith("auto: BDDC on 2 subdomains (15.0 GiB analysis-estimated)")
+    assert choose_linear(868_941, available_MiB=20 * 1024, mumps_MiB=16.8 * 1024)[0] == "gamg"
 
 
 def test_memory_fit_recovers_a_made_up_law_and_refuses_too_few_points():
