@@ -123,6 +123,7 @@ scaling: setup
 # (about 15 min, 19 GiB at the largest row; docs/cluster.md).
 scaling-large: setup
 	$(PYTHON) -m studies.bddc_study --large
+	$(PYTHON) -m studies.scaling --project-only
 
 # The speed-accuracy trade per scene family: a converged reference (three nested refinements through
 # the thin layers, Richardson) and a ladder of fidelities against it, wall time and error:

@@ -151,10 +151,11 @@ def choose_linear(dofs: int, available_MiB: float, ranks: int = 2, mixed: bool =
     every size to 8.7e5 DOFs, and GAMG does not converge on the thin-layer scenes (the actuator,
     the cuff) at any size; on the homogeneous tube GAMG is faster only above about 4.2e5 DOFs
     (fitted; 9.5e5 in the invocation before, docs/cluster.md).
-    MUMPS's memory is the limit that ends a run.  The analyses read 0.91-1.04x (MUMPS) and
-    0.84-0.98x (BDDC, from 8e4 DOFs) of the resident growth measured, on the actuator and the cuff
-    chamber alike, where the actuator's fits overstate the cuff chamber 1.8-3.1x (docs/cluster.md);
-    the 80 % leaves the rest of the node for that.  Returns (solver, reason)."""
+    MUMPS's memory is the limit that ends a run.  From 8e4 to 8.7e5 DOFs on 2 ranks the analyses
+    read 0.88-1.04x (MUMPS) and 0.96-1.04x (BDDC) of the resident growth measured, on the actuator
+    and the cuff chamber alike, where the actuator's fits overstate the cuff chamber 1.8-3.2x
+    (docs/cluster.md); on small meshes and 4-8 ranks BDDC's reads 0.7-0.9x.  The 80 % leaves the
+    rest of the node for that.  Returns (solver, reason)."""
     limit = AUTO_MEMORY_FRACTION * available_MiB
     if mumps_MiB is None:
         need, what = solver_memory_MiB("mumps", dofs, ranks), "projected"

@@ -33,6 +33,7 @@ import numpy as np
 from fem.launch import run_fem
 from fem.petsc_options import AUTO_MEMORY_FRACTION, MEMORY_FITS
 from studies.showcase import CUFF_SHOWCASE_MESH_MM, SHOWCASE_MESH_MM, SHOWCASES, showcase
+from studies.sweep import write_if_changed
 
 FAMILIES: dict[str, tuple[str, list[float]]] = {
     # kappa/mu = 100 everywhere; the tube is homogeneous, the others have thin stiff layers.
@@ -149,15 +150,34 @@ def strong(families: dict, out: Path) -> list[dict]:
     return rows
 
 
-def projection(rows: list[dict], strong_rows: list[dict], model_a: list[dict]) -> dict:
-    """Fits of the measured series, the crossover, and the two projections the issue asks for."""
+LARGE_FILE = "bddc_large.json"  # make scaling-large's rows (studies/bddc_study.py --large)
+
+
+def large_mumps_rows(out: Path) -> list[dict]:
+    """The MUMPS solves of ``make scaling-large`` in ``out`` (2 ranks, the thin-layer families beyond
+    2e5 DOFs, the same probe), as rows of the series; none if it has not been run."""
+    path = out / LARGE_FILE
+    if not path.exists():
+        return []
+    recs = json.loads(path.read_text())["rows"]
+    return [{"family": r["family"], "solver": "mumps", "dofs": r["dofs"], "linear_s": r["mumps_linear_s_np2"],
+             "solver_MiB_sum": r["mumps_MiB_np2"], "from": LARGE_FILE}
+            for r in recs if r.get("ranks") == 2 and r.get("mumps_linear_s_np2") and r.get("mumps_MiB_np2")]
+
+
+def projection(rows: list[dict], strong_rows: list[dict], model_a: list[dict], large: list[dict] = ()) -> dict:
+    """Fits of the measured series, the crossover, and the two projections the issue asks for.
+    ``large``: MUMPS rows beyond the series (``large_mumps_rows``); MUMPS's fits of a family then run
+    over its largest three sizes of both, so that the projections extrapolate from 3.7e5 (actuator)
+    and 8.7e5 DOFs (cuff chamber) instead of 8e4."""
     fits: dict[str, dict] = {}
     for family in sorted({r["family"] for r in rows}):
         mine = [r for r in rows if r["family"] == family and "dofs" in r and "linear_s" in r]
-        mumps = [r for r in mine if r["solver"] == "mumps"]
+        mumps = [r for r in mine if r["solver"] == "mumps"] + [r for r in large if r["family"] == family]
         gamg = [r for r in mine if r["solver"] == "gamg" and r.get("converged")]
         f = {"mumps_time_s": fit_power([r["dofs"] for r in mumps], [r["linear_s"] for r in mumps]),
              "mumps_memory_MiB": fit_power([r["dofs"] for r in mumps], [r["solver_MiB_sum"] for r in mumps]),
+             "mumps_points_from": sorted({r.get("from", "linear_series.json") for r in mumps}),
              "gamg_converged_sizes": len(gamg),
              "gamg_not_converged": [{"dofs": r["dofs"], "krylov_iterations": r["krylov_iterations"],
                                      "residual_rel": r["residual_rel"]}
@@ -316,7 +336,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--showcase", nargs="?", const="tube", choices=sorted(SHOWCASES),
                     help=f"only a showcase run: the tube at {SHOWCASE_MESH_MM} mm with GAMG (about 80 min; the "
                          f"default), or the cuff chamber at {CUFF_SHOWCASE_MESH_MM} mm with BDDC to 120 mmHg")
+    ap.add_argument("--project-only", action="store_true",
+                    help="only the projection again, from the records in --out (after make scaling-large)")
     args = ap.parse_args(argv)
+    if args.project_only:
+        try:
+            rows = json.loads((args.out / "linear_series.json").read_text())
+            strong_rows = json.loads((args.out / "strong.json").read_text())
+            model_a = json.loads((args.out / "projection.json").read_text()).get("model_a_meshes", [])
+        except (OSError, ValueError) as exc:
+            print(f"error: --project-only: {exc}; run make scaling first", file=sys.stderr)
+            return 2
+        proj = projection(rows, strong_rows, model_a, large_mumps_rows(args.out))
+        proj["model_a_meshes"] = model_a
+        write_if_changed(args.out / "projection.json", json.dumps(proj, indent=1))
+        write_if_changed(args.out / "summary.md", summary_md(rows, strong_rows, proj))
+        print(f"wrote {args.out}/projection.json, summary.md")
+        return 0
     if args.showcase:
         rec = showcase(args.out, args.np, args.showcase)
         print(json.dumps(rec))
@@ -326,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = series(families, args.out, args.np)
     strong_rows = strong(families, args.out)
     model_a = [] if args.quick else [probe(MODEL_A[0], h, "mumps", 1, args.out, mesh_only=True) for h in MODEL_A[1]]
-    proj = projection(rows, strong_rows, model_a)
+    proj = projection(rows, strong_rows, model_a, large_mumps_rows(args.out))
     proj["model_a_meshes"] = model_a
     for name, data in (("linear_series.json", rows), ("strong.json", strong_rows), ("projection.json", proj)):
         (args.out / name).write_text(json.dumps(data, indent=1))

@@ -176,6 +176,27 @@ def test_memory_fit_recovers_a_made_up_law_and_refuses_too_few_points():
     assert fit_memory([r for r in pts if r["ranks"] == 2]) is None  # one rank count: b is not fixed
 
 
+def test_projection_fits_mumps_over_the_large_rows_when_there_are_some(tmp_path):
+    """make scaling-large's MUMPS rows join the family's series: its MUMPS fits then run over the
+    largest three sizes of both (made-up laws: the series N^1.1, the large rows N^1.7)."""
+    from studies.scaling import large_mumps_rows, projection
+
+    rows = [{"family": "cuff_chamber", "solver": "mumps", "dofs": n, "linear_s": 1e-5 * n**1.1,
+             "solver_MiB_sum": 4e-3 * n**1.07} for n in (8_000, 25_000, 87_000)]
+    assert large_mumps_rows(tmp_path) == []
+    (tmp_path / "bddc_large.json").write_text(json.dumps({"rows": [
+        {"family": "cuff_chamber", "ranks": 2, "dofs": n, "mumps_linear_s_np2": 4.7e-9 * n**1.7,
+         "mumps_MiB_np2": 1e-3 * n**1.2} for n in (226_000, 506_000, 869_000)]}))
+    large = large_mumps_rows(tmp_path)
+    assert [r["dofs"] for r in large] == [226_000, 506_000, 869_000]
+    before = projection(rows, [], [])["fits"]["cuff_chamber"]
+    after = projection(rows, [], [], large)["fits"]["cuff_chamber"]
+    assert before["mumps_time_s"]["p"] == pytest.approx(1.1) and before["mumps_time_s"]["range_dofs"] == [8_000, 87_000]
+    assert after["mumps_time_s"]["p"] == pytest.approx(1.7) and after["mumps_memory_MiB"]["p"] == pytest.approx(1.2)
+    assert after["mumps_time_s"]["range_dofs"] == [226_000, 869_000]
+    assert after["mumps_points_from"] == ["bddc_large.json", "linear_series.json"]
+
+
 def test_crossover_of_two_made_up_time_laws_is_where_they_are_equal():
     from studies.bddc_study import crossover
 
