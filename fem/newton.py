@@ -120,6 +120,7 @@ class NewtonSolver:
         self.bddc_estimate_MiB: float | None = None  # and of BDDC's subdomains, if MUMPS does not fit
         aij: PETSc.Mat | None = None
         self.subdomains: SubdomainTangent | None = None  # BDDC's subdomain matrices (fem.matis)
+        self._bddc_failed = ""  # what linear = "auto" says if BDDC's analysis failed
         if spec.linear == "auto":  # by memory: MUMPS while it fits, then BDDC, GAMG (fem.petsc_options.choose_linear)
             V = u.function_space
             dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
@@ -137,7 +138,7 @@ class NewtonSolver:
                                                        mixed=bool(fields), mumps_MiB=self.mumps_estimate_MiB,
                                                        bddc_MiB=lambda: self._bddc_estimate(u.function_space, bcs,
                                                                                             spec.petsc))
-            self.linear_choice += failed
+            self.linear_choice += failed + self._bddc_failed
             spec = dataclasses.replace(spec, linear=linear)
             if self.comm.rank == 0:
                 print(self.linear_choice, flush=True)
@@ -192,7 +193,8 @@ class NewtonSolver:
         try:
             self.bddc_estimate_MiB = subdomain_memory_MiB(matrix, self.subdomains.interface_blocks,
                                                           self.subdomains.block_size, petsc)[0]
-        except RuntimeError:
+        except RuntimeError as exc:  # said in linear_choice: the figure is then the fit, not an analysis
+            self._bddc_failed = f" (BDDC's analysis failed, {exc}: its fit instead)"
             dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
             return solver_memory_MiB("bddc", dofs, self.comm.size)
         return self.bddc_estimate_MiB
