@@ -126,11 +126,6 @@ class SubdomainTangent:
         return self.matrix
 
 
-def assemble_matis(a: fem.FormMetaClass, V: fem.FunctionSpace, bcs: list) -> PETSc.Mat:
-    """The bilinear form ``a`` on V x V as a MATIS, assembled once (``SubdomainTangent``)."""
-    return SubdomainTangent(a, V, bcs).assemble()
-
-
 def dof_coordinates(V: fem.FunctionSpace) -> np.ndarray:
     """The coordinates of every owned scalar dof (each node once per component), which BDDC's
     corner selection needs (``PCSetCoordinates``)."""

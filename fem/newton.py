@@ -136,8 +136,7 @@ class NewtonSolver:
                 failed = f" (MUMPS's analysis failed, {exc}: the fit instead)"
             linear, self.linear_choice = choose_linear(dofs, available_memory_MiB(self.comm), ranks=self.comm.size,
                                                        mixed=bool(fields), mumps_MiB=self.mumps_estimate_MiB,
-                                                       bddc_MiB=lambda: self._bddc_estimate(u.function_space, bcs,
-                                                                                            spec.petsc))
+                                                       bddc_MiB=lambda: self._bddc_estimate(V, bcs, spec.petsc, dofs))
             self.linear_choice += failed + self._bddc_failed
             spec = dataclasses.replace(spec, linear=linear)
             if self.comm.rank == 0:
@@ -184,7 +183,7 @@ class NewtonSolver:
         self._later_checked = False  # MUMPS / multigrid / viewer keys: checked once, after the first solve
         self.reset()
 
-    def _bddc_estimate(self, V: fem.FunctionSpace, bcs: list, petsc: dict[str, str]) -> float:
+    def _bddc_estimate(self, V: fem.FunctionSpace, bcs: list, petsc: dict[str, str], dofs: int) -> float:
         """BDDC's memory on this tangent and these ranks for ``linear = "auto"`` (MiB, summed): the
         subdomain matrices assembled (kept, should BDDC be chosen) and MUMPS's analysis of their
         factorizations (``fem.mumps_memory.subdomain_memory_MiB``).  The fit if the analysis fails."""
@@ -195,7 +194,6 @@ class NewtonSolver:
                                                           self.subdomains.block_size, petsc)[0]
         except RuntimeError as exc:  # said in linear_choice: the figure is then the fit, not an analysis
             self._bddc_failed = f" (BDDC's analysis failed, {exc}: its fit instead)"
-            dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
             return solver_memory_MiB("bddc", dofs, self.comm.size)
         return self.bddc_estimate_MiB
 

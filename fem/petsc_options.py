@@ -59,9 +59,8 @@ def bddc_options() -> dict[str, Any]:
       85-300 iterations from one run to the next (300 = not converged in 4 of 8 runs), where the
       refined basis takes 66 in every run.  On 2 and 4 subdomains, and on the cuff chamber, the
       counts are unchanged (21 / 43-44, 21 / 30)."""
-    return {"ksp_type": "fgmres", "ksp_gmres_restart": 300, "ksp_gmres_cgs_refinement_type": "refine_ifneeded",
-            "ksp_pc_side": "right",
-            "ksp_norm_type": "unpreconditioned", "ksp_rtol": 1e-8, "ksp_max_it": 300, "pc_type": "bddc",
+    # KRYLOV's bounds, basis and refinement, with FGMRES
+    return {**KRYLOV, "ksp_type": "fgmres", "ksp_norm_type": "unpreconditioned", "pc_type": "bddc",
             "pc_bddc_symmetric": 0, "pc_bddc_corner_selection": 1, "pc_bddc_use_faces": 1,
             "pc_bddc_dirichlet_pc_factor_mat_solver_type": "mumps",
             "pc_bddc_neumann_pc_factor_mat_solver_type": "mumps",

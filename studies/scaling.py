@@ -328,6 +328,16 @@ def summary_md(rows: list[dict], strong_rows: list[dict], proj: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def write_projection(out: Path, rows: list[dict], strong_rows: list[dict], model_a: list[dict]) -> dict:
+    """The projection of the records, with make scaling-large's rows in ``out`` if there are any:
+    ``projection.json`` and ``summary.md``."""
+    proj = projection(rows, strong_rows, model_a, large_mumps_rows(out))
+    proj["model_a_meshes"] = model_a
+    write_if_changed(out / "projection.json", json.dumps(proj, indent=1))
+    write_if_changed(out / "summary.md", summary_md(rows, strong_rows, proj))
+    return proj
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m studies.scaling", description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results/scaling"))
@@ -347,10 +357,7 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError) as exc:
             print(f"error: --project-only: {exc}; run make scaling first", file=sys.stderr)
             return 2
-        proj = projection(rows, strong_rows, model_a, large_mumps_rows(args.out))
-        proj["model_a_meshes"] = model_a
-        write_if_changed(args.out / "projection.json", json.dumps(proj, indent=1))
-        write_if_changed(args.out / "summary.md", summary_md(rows, strong_rows, proj))
+        write_projection(args.out, rows, strong_rows, model_a)
         print(f"wrote {args.out}/projection.json, summary.md")
         return 0
     if args.showcase:
@@ -362,11 +369,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = series(families, args.out, args.np)
     strong_rows = strong(families, args.out)
     model_a = [] if args.quick else [probe(MODEL_A[0], h, "mumps", 1, args.out, mesh_only=True) for h in MODEL_A[1]]
-    proj = projection(rows, strong_rows, model_a, large_mumps_rows(args.out))
-    proj["model_a_meshes"] = model_a
-    for name, data in (("linear_series.json", rows), ("strong.json", strong_rows), ("projection.json", proj)):
+    for name, data in (("linear_series.json", rows), ("strong.json", strong_rows)):
         (args.out / name).write_text(json.dumps(data, indent=1))
-    (args.out / "summary.md").write_text(summary_md(rows, strong_rows, proj))
+    write_projection(args.out, rows, strong_rows, model_a)
     figure(rows, args.out)
     failed = [r for r in rows + model_a if "error" in r]
     for r in failed:
