@@ -238,8 +238,9 @@ BENDING_WHY = ("refine = 3 of the graded grid (240,933 DOFs) costs 45 s and 7.3 
                "ranks (measured, fem.linear_probe); the path to 185 deg takes some 270 (the uniform refine = 2 "
                "took 271), about 3.4 h.  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; "
                "GAMG does not converge on the actuator (results/scaling)")
-BLOCK_WHY = ("refine = 3 is some 3.5e5 DOFs (refine 2: 107,787); the free family's refine = 3 on the same grid "
-             "(316,677 DOFs) costs 87 s and 12.7 GB per MUMPS factorization on 2 ranks (measured, fem.linear_probe); "
+BLOCK_WHY = ("refine = 3 of the graded grid is some 2.6e5 DOFs with the block (the free actuator's alone: 240,933, "
+             "45 s and 7.3 GB per MUMPS factorization on 2 ranks, measured, fem.linear_probe); its path to 100 kPa "
+             "would take some 2.5 h.  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; "
              "GAMG does not converge on the actuator (results/scaling)")
 STOP_40KPA = '[[stop]]\nqoi = "pressure_kPa"\nabove = 39.999\n'
 # The first order study: a 10 mm segment with the same section, on the uniform grid
@@ -290,15 +291,16 @@ FAMILIES: dict[str, Family] = {
         grid=GRADED_GRID, overlay="", ladder=_bending_ladder(FREE_SOLVER),
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BENDING_WHY,
         cross_checks=(SHORT, SHORT_HEX)),
-    # (still the first, uniform grid and the first order study: a graded block reference is open)
+    # The free family's graded grid and order study (the first reference, on the uniform grid, is
+    # in docs/fidelity.md: the graded grids moved its fast's force by 1.8 %, outside its GCI)
     "bending_block": Family(
         case="cases/bending/8-10-16_dragon_skin_10_block.toml", key="block_force_N_at_75kPa", qois=block_qois,
-        grid=BENDING_GRID,
+        grid=GRADED_GRID,
         overlay='[[stop]]\nqoi = "block_force_N"\nbelow = 0.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 99.999\n',
         ladder=tuple(p for p in _bending_ladder(NEW_SOLVER)
                      if p.label in ("baseline", "accurate_before", "fast", "accurate", "h4_q2", "h2_q2",
                                     "h4r2_axial8_q2", "graded_h4_q2_axial12", "graded_h4_q2")),
-        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT, why_levels=BLOCK_WHY),
+        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BLOCK_WHY),
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,

@@ -263,16 +263,21 @@ def test_a_cross_check_reports_its_own_order_and_limit():
     assert [p["label"] for p in res["points"]] == ["baseline"]
 
 
-def test_the_free_references_take_their_order_from_the_graded_segment(tmp_path):
-    """The order of the free-bending reference comes from the 10 mm segment on the reference's
-    own graded grid: the first study's segment, overlay and steps, only the grid differs, so its
-    levels are nested refinements of that grid.  The block family keeps the first, uniform grid
-    and the first order study."""
+def test_the_bending_references_take_their_order_from_the_graded_segment(tmp_path):
+    """The order of the free-bending and of the block-force reference comes from the 10 mm
+    segment on the references' own graded grid: the first study's segment, overlay and steps,
+    only the grid differs, so its levels are nested refinements of that grid.  Both families
+    share the grid and the study's runs (the same folder)."""
     free, block = pareto.FAMILIES["bending_free"], pareto.FAMILIES["bending_block"]
     st = free.order_study
     assert st is pareto.SHORT_GRADED and free.grid == st.grid == pareto.GRADED_GRID
     assert dataclasses.replace(st, name=pareto.SHORT.name, grid=pareto.SHORT.grid) == pareto.SHORT
-    assert block.order_study is pareto.SHORT and block.grid == pareto.SHORT.grid == pareto.BENDING_GRID
+    assert block.order_study is st and block.grid == pareto.GRADED_GRID
+    orders = [{lab: (path.read_text(), folder) for lab, path, folder, _ in pareto.jobs(name, fam, tmp_path / name)
+               if lab.startswith("order_")} for name, fam in (("bending_free", free), ("bending_block", block))]
+    assert [o[0] for o in orders[0].values()] == [o[0] for o in orders[1].values()]
+    assert [o[1].relative_to(tmp_path / "bending_free") for o in orders[0].values()] == \
+        [o[1].relative_to(tmp_path / "bending_block") for o in orders[1].values()]
     from fem.scene import load_scene
 
     levels = {lab: load_scene(path) for lab, path, folder, _ in pareto.jobs("bending_free", free, tmp_path)
