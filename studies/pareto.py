@@ -291,8 +291,8 @@ FAMILIES: dict[str, Family] = {
         grid=GRADED_GRID, overlay="", ladder=_bending_ladder(FREE_SOLVER),
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BENDING_WHY,
         cross_checks=(SHORT, SHORT_HEX)),
-    # The free family's graded grid and order study (the first reference, on the uniform grid, is
-    # in docs/fidelity.md: the graded grids moved its fast's force by 1.8 %, outside its GCI)
+    # The free family's graded grid and order study, the same runs (the first reference, on the
+    # uniform grid, is in docs/fidelity.md; the graded one gives its block force to 0.03 %)
     "bending_block": Family(
         case="cases/bending/8-10-16_dragon_skin_10_block.toml", key="block_force_N_at_75kPa", qois=block_qois,
         grid=GRADED_GRID,
