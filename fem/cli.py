@@ -56,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--no-fields", action="store_true", help="skip XDMF output")
     r.add_argument("--no-render", action="store_true", help="skip the PNG render")
     r.add_argument("--quiet", action="store_true")
+    r.add_argument("--checkpoint", action="store_true",
+                   help="keep the path's state after every converged step in <out>.checkpoint and resume from it "
+                        "if one of this very run is there (load stepping, displacement formulation)")
     rr = sub.add_parser("rerun", help="run again what made a result folder (from its sidecar.json)")
     rr.add_argument("result", type=Path)
     rr.add_argument("--out", type=Path, default=None, help="result folder (default <result>-rerun)")
@@ -138,7 +141,8 @@ def _command(args: argparse.Namespace, rank0: bool) -> int:
 
             opts = {"quiet": args.quiet, "fields": not args.no_fields, "render": not args.no_render}
             if args.cmd == "run":
-                summary = run_scene(args.scene, args.fidelity, args.out, petsc=_petsc_pairs(args.petsc), **opts)
+                summary = run_scene(args.scene, args.fidelity, args.out, petsc=_petsc_pairs(args.petsc),
+                                    checkpoint=args.checkpoint, **opts)
             else:
                 summary = rerun_scene(args.result, args.out, **opts)
             if not summary.ok:

@@ -23,10 +23,21 @@ def fem_command(*args: str, ranks: int = 1, module: str = "fem") -> list[str]:
     return [shutil.which("mpirun") or "mpirun", "-n", str(ranks), *cmd] if ranks > 1 else cmd
 
 
+# What a running MPI process's launcher put in its environment (an in-process MPI_Init, e.g. a
+# test or a notebook that imported dolfinx, is a singleton job with these set).  An mpirun started
+# from that environment takes itself for part of that job and exits 1 without a word (measured:
+# the pytest workers), so they are not handed on; a user's own OMPI_MCA_* settings are.
+_LAUNCHER_KEYS = ("PMIX_", "OMPI_COMM_WORLD_", "OMPI_APP_CTX_", "OMPI_MCA_orte_", "OMPI_MCA_ess", "OMPI_MCA_pmix",
+                  "OMPI_UNIVERSE_SIZE", "OMPI_FILE_LOCATION", "OMPI_MCA_initial_wdir", "OMPI_FIRST_RANKS",
+                  "OMPI_NUM_APP_CTX", "OMPI_ARGV", "OMPI_COMMAND")
+
+
 def fem_env() -> dict[str, str]:
-    """This environment, the mpirun variables, and this checkout on PYTHONPATH."""
+    """This environment without an MPI launcher's variables, the mpirun variables, and this
+    checkout on PYTHONPATH."""
     path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
-    return {**os.environ, **MPI_ENV, "PYTHONPATH": path}
+    own = {k: v for k, v in os.environ.items() if not k.startswith(_LAUNCHER_KEYS)}
+    return {**own, **MPI_ENV, "PYTHONPATH": path}
 
 
 def run_fem(*args: str, ranks: int = 1, cwd: Path | None = None, timeout: float | None = None,

@@ -252,6 +252,7 @@ class NewtonSolver:
         self._pending_options = [prefix + k for k in options]
         self.snes = snes
         self.prefix = prefix
+        self._primed = False  # a factorization made by prime(), not by a solve
 
     def _release_options(self, keep_bddc: bool = True) -> None:
         """The options database holds at most 512 entries.  Ours are read by SNES/KSP/PC at
@@ -379,7 +380,7 @@ class NewtonSolver:
         False (u unchanged) if there is no factorization (a fresh solver) or the update is not
         admissible (non-finite, or det F <= 0)."""
         ksp = self.snes.getKSP() if self.snes is not None else None
-        if ksp is None or self.snes.getIterationNumber() == 0 or not self._history:
+        if ksp is None or not self._primed and (self.snes.getIterationNumber() == 0 or not self._history):
             return False
         self.u.vector.copy(self.x)
         self._residual(None, self.x, self.b)
@@ -397,6 +398,17 @@ class NewtonSolver:
             self._sync(self.x)
             return False
         return True
+
+    def prime(self) -> None:
+        """Factor the tangent at the current u, for ``tangent_predict`` on a solver that has not
+        solved yet (a path resumed from a checkpoint)."""
+        assert self.snes is not None
+        self.u.vector.copy(self.x)
+        self._jacobian(None, self.x, self.A, self.A)
+        ksp = self.snes.getKSP()
+        ksp.setOperators(self.A)
+        ksp.setUp()
+        self._primed = True
 
     def residual_norm(self) -> float:
         """||R(u)|| at the current u (inf if not finite)."""

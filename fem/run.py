@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import ufl
 from mpi4py import MPI
 
@@ -24,6 +25,8 @@ from scenes import (
 )
 
 from .bordered import ArcLengthNewton, VolumeControlledNewton
+from .checkpoint import Checkpoint, checkpoint_folder, refusal
+from .checkpoint import put as checkpoint_put
 from .errors import SceneError
 from .imperfection import apply_imperfection
 from .locate import Locator
@@ -34,7 +37,7 @@ from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation, radial_pressure, reference_radius
 from .scene import builder_names, load_scene
 from .stability import StabilityMonitor
-from .stepping import arc_length, ramp
+from .stepping import INTERRUPT, arc_length, ramp
 from .strain_range import I1barRange
 
 
@@ -69,7 +72,11 @@ def run_scene(
     petsc: dict[str, Any] | None = None,
     fields: bool = True,
     render: bool = True,
+    checkpoint: bool = False,
 ) -> RunSummary:
+    """Run ``scene`` at ``fidelity`` into ``out``.  ``checkpoint``: keep the path's state after every
+    converged step in ``<out>.checkpoint`` and, if one of this very run is there, resume from it
+    (``fem.checkpoint``)."""
     t_start = time.perf_counter()
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
@@ -87,6 +94,8 @@ def run_scene(
     why = comm.bcast(check_out(final_out) if comm.rank == 0 else None, root=0)
     if why:  # before meshing: a refused --out costs nothing
         raise SceneError(why)
+    if checkpoint and (why := refusal(scene)):
+        raise SceneError(why)
     try:
         mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
                                          fid.geometry_order, comm,
@@ -98,6 +107,8 @@ def run_scene(
     _say(comm, quiet, f"setting up: forms of {len(scene.materials)} region(s), {len(scene.pressures)} load(s), "
                       f"{len(scene.qois)} QoI(s) (compiled on first use, then cached)")
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags, materials)
+    if checkpoint and mech.mixed:
+        raise SceneError("--checkpoint: the mixed formulation's pressure field is not resumable (displacement only)")
     qois = build_qois(mech)
     imperfection = None
     if scene.imperfection is not None:
@@ -152,6 +163,12 @@ def run_scene(
                                                     scene.solver.stability_eigenvalues,
                                                     load_vector=vc.dR_dp if vc is not None else mech.load_vector,
                                                     antisymmetric=column == ANTISYMMETRIC_EIGENVALUE_COLUMN)
+        cp = None
+        if checkpoint:
+            identity = {"scene_data": scene.data, "fidelity": {"name": fid_name, **dataclasses.asdict(fid)},
+                        "solver": dataclasses.asdict(scene.solver)}
+            cp = Checkpoint(checkpoint_folder(final_out), identity, mech.V, comm)
+        saved = cp.load() if cp is not None and cp.exists() else None
         t_setup = time.perf_counter()
 
         p_history: list[list[float]] = []  # every load's pressure (MPa) at each converged step
@@ -193,6 +210,44 @@ def run_scene(
         def should_stop(values: dict[str, float]) -> str | None:
             return next((m for st in scene.stop if (m := st.reached(values[st.qoi]))), None)
 
+        lines = {name: q for name, q in qois.items() if isinstance(q, LineDeflection)}
+        segments: list[dict[str, Any]] = saved[0]["segments"] if saved else []
+        first_step = len(saved[0]["path"]["steps"]) if saved else 0
+
+        def segment() -> dict[str, Any]:
+            """This process's share of the path, for the record of a run that was resumed."""
+            return {"steps": [first_step + 1, len(p_history)], "ranks": comm.size,
+                    "stepping_s": time.perf_counter() - t_setup, "setup_s": t_setup - t_start,
+                    "project": project_version()}
+
+        def save_checkpoint(path: Any) -> None:
+            meta = {"path": path.snapshot(), "p_history": p_history,
+                    "peak": {k: v for k, v in peak.items() if k != "u"}, "strain_reached": strain_range.reached,
+                    "cuts": solver.cuts, "reused": solver.reused, "segments": [*segments, segment()]}
+            assert cp is not None
+            cp.save({"u_n": path.u_n, "u_nm1": path.u_nm1, "u_nm2": path.u_nm2, "peak_u": peak["u"]}, meta,
+                    {f"curves_{name}": np.stack(q.curves) for name, q in lines.items() if q.curves})
+
+        def resume(path: Any) -> None:
+            """The saved path, run history and counters back in place (``saved``: Checkpoint.load)."""
+            assert saved is not None
+            meta, vectors, arrays = saved
+            p_history.extend(meta["p_history"])
+            peak.update(meta["peak"])
+            if "peak_u" in vectors:  # the peak's displacement, ghosts included, as on_converged keeps it
+                checkpoint_put(mech.u.vector, vectors["peak_u"])
+                peak["u"] = mech.u.x.array.copy()
+            strain_range.reached.update(meta["strain_reached"])
+            solver.cuts, solver.reused = meta["cuts"], meta["reused"]
+            for name, q in lines.items():
+                q.curves = list(arrays.get(f"curves_{name}", []))
+            for key in path.HISTORY:
+                checkpoint_put(getattr(path, key), vectors[key])
+            checkpoint_put(mech.state.vector, vectors["u_n"])
+            path.resume(meta["path"])
+            _say(comm, quiet, f"resumed from {cp.file if cp else ''}: step {first_step}, {scene.describe(path.t)}, "
+                              f"dt={path.control.dt:.3g}")
+
         say = None if quiet else (lambda m: _say(comm, False, m))
         if arc:
             result = arc_length(solver, scene.t_end, fid.dt_initial, fid.dt_min, fid.dt_max, on_converged,
@@ -204,7 +259,8 @@ def run_scene(
                           on_converged, should_stop, say, min_jacobian=min_j,
                           easy_iterations=scene.solver.easy_iterations, breakpoints=breaks, slack=mech.slack,
                           describe=scene.describe, predictor=scene.solver.predictor,
-                          stabilization=mech.stabilization)
+                          stabilization=mech.stabilization, checkpoint=save_checkpoint if cp else None,
+                          resume=resume if saved else None)
         t_solve = time.perf_counter()
         # only the model's own tangent can stop its Newton solve (the antisymmetric modes are
         # outside the half model's space)
@@ -323,10 +379,16 @@ def run_scene(
             "viscous_regularization": viscous,
             "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
             "fields_time_axis": scene.time_axis(), "view": {"mirror": list(mirror)},
+            **({"checkpoint": {"folder": str(cp.folder), "resumed_after_step": first_step if saved else None,
+                               "fields_from_step": first_step + 1, "segments": [*segments, segment()],
+                               "stepping_s_all_segments": sum(g["stepping_s"] for g in [*segments, segment()])}}
+               if cp is not None else {}),
         })
         if status == "incomplete":
             folder.write_text("INCOMPLETE", result.message + "\n")
         final = folder.commit(complete=status != "incomplete")
+        if cp is not None and not INTERRUPT["signal"]:  # a finished path: nothing left to resume
+            cp.remove()
     except (SceneError, GeometryError, MaterialError, KeyboardInterrupt):
         # raised on every rank alike (input checks, the collective writes): tidy up together
         folder.discard()

@@ -190,19 +190,40 @@ class LoadSteps(_Path):
                  progress: Callable[[str], None] | None = None, min_jacobian: Callable[[], float] | None = None,
                  breakpoints: tuple[float, ...] = (), slack: object | None = None,
                  describe: Callable[[float], str] = lambda t: f"t={t:.6g}", predictor: str = "secant",
-                 stabilization: Any | None = None) -> None:
+                 stabilization: Any | None = None, checkpoint: Callable[[LoadSteps], None] | None = None) -> None:
         super().__init__(control, on_converged, progress, min_jacobian, describe)
         self.solver, self.set_load, self.t_start, self.t_end = solver, set_load, t_start, t_end
         self.slack, self.predictor, self.stabilization = slack, predictor, stabilization
         self.stops = sorted(b for b in breakpoints if t_start < b < t_end)
-        self.t = t_start
+        self.checkpoint = checkpoint  # called after every converged step (fem.checkpoint)
+        # the last three converged states and their loads: the predictors' history
+        u = solver.u
+        self.u_n, self.u_nm1, self.u_nm2 = u.vector.copy(), u.vector.copy(), u.vector.copy()
+        self.t, self.t_prev, self.t_prev2 = t_start, None, None
+
+    HISTORY = ("u_n", "u_nm1", "u_nm2")  # the vectors a checkpoint keeps
+
+    def snapshot(self) -> dict[str, Any]:
+        """The path's scalars after its last converged step (the vectors are ``HISTORY``)."""
+        return {"t": self.t, "t_prev": self.t_prev, "t_prev2": self.t_prev2, "dt": self.control.dt,
+                "fails": self.fails, "total_its": self.total_its,
+                "steps": [dataclasses.asdict(s) for s in self.steps]}
+
+    def resume(self, snap: dict[str, Any]) -> None:
+        """Continue from ``snapshot()``'s scalars; the caller has put the ``HISTORY`` vectors and
+        u (= u_n) back.  The tangent predictor gets the tangent at u_n factored (the step that
+        ended there left its own, one iterate earlier)."""
+        self.t, self.t_prev, self.t_prev2 = snap["t"], snap["t_prev"], snap["t_prev2"]
+        self.control.dt, self.fails, self.total_its = snap["dt"], snap["fails"], snap["total_its"]
+        self.steps = [StepRecord(**s) for s in snap["steps"]]
+        self.set_load(self.t)
+        if self.predictor == "tangent" and self.steps:
+            self.solver.prime()
 
     def __iter__(self) -> Iterator[StepRecord]:
         solver, u, ctl = self.solver, self.solver.u, self.control
-        u_n = u.vector.copy()
-        u_nm1 = u.vector.copy()
-        u_nm2 = u.vector.copy()
-        t, t_prev, t_prev2 = self.t_start, None, None
+        u_n, u_nm1, u_nm2 = self.u_n, self.u_nm1, self.u_nm2
+        t, t_prev, t_prev2 = self.t, self.t_prev, self.t_prev2
         span, stops, t_end = self.t_end - self.t_start, self.stops, self.t_end
         comm = u.function_space.mesh.comm
         while t < t_end - 1e-12 * span:
@@ -251,10 +272,12 @@ class LoadSteps(_Path):
                 landed = snap_to_breakpoint(t_new, stops, span)
                 t_prev2 = None if landed in stops else t_prev
                 t_prev, t = (None if landed in stops else t), landed
-                self.t = t
+                self.t, self.t_prev, self.t_prev2 = t, t_prev, t_prev2
                 ctl.accepted(res.iterations)
                 if self.stabilization is not None:
                     self.stabilization.relax()
+                if self.checkpoint is not None:
+                    self.checkpoint(self)
                 yield self.steps[-1]  # the consumer's stop criterion applies to every step, the last too
                 continue
             # a step that failed without viscosity is tried again at the same size with it
@@ -413,6 +436,8 @@ def ramp(
     describe: Callable[[float], str] = lambda t: f"t={t:.6g}",
     predictor: str = "secant",
     stabilization: Any | None = None,
+    checkpoint: Callable[[LoadSteps], None] | None = None,
+    resume: Callable[[LoadSteps], None] | None = None,
 ) -> RampResult:
     """Advance the load parameter from t_start to t_end by ``LoadSteps`` (module docstring).
 
@@ -433,9 +458,15 @@ def ramp(
     ``stabilization`` (fem.loads.ViscousStabilization, or None): told the converged state and dt
     before each solve, stiffened after each failure (beside the halved step) and relaxed after
     each converged step.
+    ``checkpoint(path)`` is called after every converged step, and ``resume(path)`` once before
+    the first (``fem.checkpoint``: it puts a saved path's vectors back and calls
+    ``LoadSteps.resume``).
     """
     path = LoadSteps(solver, set_load, t_start, t_end, StepController(dt_initial, dt_min, dt_max, easy_iterations),
-                     on_converged, progress, min_jacobian, breakpoints, slack, describe, predictor, stabilization)
+                     on_converged, progress, min_jacobian, breakpoints, slack, describe, predictor, stabilization,
+                     checkpoint)
+    if resume is not None:
+        resume(path)
     return drive(path, should_stop)
 
 

@@ -158,6 +158,9 @@ class Family:
     levels: tuple[int, ...] = (1, 2, 3)
     order_study: OrderStudy | None = None
     why_levels: str = ""  # why a family stops at two levels (measured cost of the third)
+    # levels run only when asked (--levels), and read wherever a finished run of them exists: the
+    # family then has three levels and its own observed order (``finished_levels``)
+    extra_levels: tuple[int, ...] = ()
     # the order study again on another discretization (Q2 hexahedra): its own order and limit,
     # reported beside the order study's (two discretizations of one problem must share the limit)
     cross_checks: tuple[OrderStudy, ...] = ()
@@ -290,7 +293,7 @@ FAMILIES: dict[str, Family] = {
         case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
         grid=GRADED_GRID, overlay="", ladder=_bending_ladder(FREE_SOLVER),
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BENDING_WHY,
-        cross_checks=(SHORT, SHORT_HEX)),
+        cross_checks=(SHORT, SHORT_HEX), extra_levels=(3,)),
     # The free family's graded grid and order study, the same runs (the first reference, on the
     # uniform grid, is in docs/fidelity.md; the graded one gives its block force to 0.03 %)
     "bending_block": Family(
@@ -300,7 +303,7 @@ FAMILIES: dict[str, Family] = {
         ladder=tuple(p for p in _bending_ladder(NEW_SOLVER)
                      if p.label in ("baseline", "accurate_before", "fast", "accurate", "h4_q2", "h2_q2",
                                     "h4r2_axial8_q2", "graded_h4_q2_axial12", "graded_h4_q2")),
-        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BLOCK_WHY),
+        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BLOCK_WHY, extra_levels=(3,)),
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
@@ -441,6 +444,17 @@ def jobs(family: str, fam: Family, out: Path) -> list[tuple[str, Path, Path, str
                                       None if pt.preset else pt.fidelity, pt.solver, pt.geometry),
             pt.preset or "point")
     return made
+
+
+def finished_levels(family: str, fam: Family, out: Path) -> tuple[int, ...]:
+    """The family's levels and those of its ``extra_levels`` whose run folder holds a finished run
+    of the very scene (``studies.runner.load_record``)."""
+    from .runner import load_record
+
+    extra = dataclasses.replace(fam, levels=fam.extra_levels, ladder=(), order_study=None, cross_checks=())
+    done = [lv for lv, (_, scene, folder, fid) in zip(fam.extra_levels, jobs(family, extra, out))
+            if (rec := load_record(scene, folder, fid)) and rec.get("status") in ("completed", "stopped")]
+    return tuple(sorted({*fam.levels, *done}))
 
 
 def row_qois(label: str, fam: Family) -> Callable[[list[dict[str, Any]]], dict[str, float | None]]:
@@ -618,23 +632,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", choices=sorted(FAMILIES), help="families to run (default: all)")
     ap.add_argument("--skip-reference", action="store_true", help="the ladder only (errors need the reference)")
     ap.add_argument("--levels", type=int, nargs="+", help="reference levels to run instead of each family's own "
-                    "(e.g. 1 2: cheaper, and without a third level no order is observed)")
+                    "(e.g. 1 2 3: the bending families' third level, hours, resumable: they checkpoint every step)")
     ap.add_argument("--points", nargs="+", help="ladder points, order-study or cross-check levels to run, by label "
                     "or shell pattern (e.g. hex_h4_q4 'cross_*'; default: all)")
     args = ap.parse_args(argv)
     failed = []
     for family in args.only or FAMILIES:
         fam = FAMILIES[family]
-        if args.levels:
-            fam = dataclasses.replace(fam, levels=tuple(args.levels))
+        # the family's levels, and a finished extra level (run by --levels 1 2 3) wherever there is one
+        fam = dataclasses.replace(fam, levels=tuple(args.levels) if args.levels else finished_levels(family, fam,
+                                                                                                      args.out))
         made = jobs(family, fam, args.out)
         if args.points:  # the reference levels stay (--skip-reference drops them)
             made = [m for m in made if m[0].startswith("reference") or any(fnmatch(m[0], p) for p in args.points)]
         if args.skip_reference:
             made = [m for m in made if not m[0].startswith("reference")]
         print(f"{family}: {len(made)} runs", flush=True)
+        # the reference levels checkpoint every step: one cut off (a signal, a lost session) resumes
         recs = run_many([(scene, folder, fid) for _, scene, folder, fid in made], workers=1, ranks=args.np,
-                        fields=False)
+                        fields=False, checkpoint=lambda folder: folder.name.startswith("reference_"))
         rows = [record(label, rec, fam, read_sidecar(folder)) for (label, _, folder, _), rec in zip(made, recs)]
         failed += [f"{family}/{r['label']}: {r['status']}" for r in rows if r["status"] not in ("completed", "stopped")]
         res = analyse(family, fam, rows)

@@ -18,25 +18,36 @@ from fem.launch import run_fem
 
 
 def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool = True,
-             render: bool = False) -> dict[str, Any]:
+             render: bool = False, checkpoint: bool = False) -> dict[str, Any]:
     """Run one scene; its record holds the exit code, wall time and, for exit 0 or 3 (a ramp
     that ended short), the sidecar's status, message, DOFs, iterations and the history.
-    ``render``: the run also writes its picture (deformed.png, final_state.vtu, view.py)."""
+    ``render``: the run also writes its picture (deformed.png, final_state.vtu, view.py).
+    ``checkpoint``: ``fem run --checkpoint``, so a run cut off resumes from its last converged
+    step; the wall time of a resumed run is the sum of its processes' (``segment_wall_s``)."""
     t0 = time.perf_counter()
     proc = run_fem("run", str(scene), "--fidelity", fidelity, "--out", str(out), "--quiet",
-                   *([] if render else ["--no-render"]), *([] if fields else ["--no-fields"]), ranks=ranks)
+                   *([] if render else ["--no-render"]), *([] if fields else ["--no-fields"]),
+                   *(["--checkpoint"] if checkpoint else []), ranks=ranks)
     rec: dict[str, Any] = {"scene": str(scene), "exit_code": proc.returncode, "wall_s": time.perf_counter() - t0}
     if proc.returncode not in (0, 3):
         lines = proc.stderr.strip().splitlines()
         rec["error"] = next((ln for ln in lines if ln.startswith("error:")), lines[-1] if lines else "?")
         return rec
     side = json.loads((out / "sidecar.json").read_text())
+    rec["wall_s"] += segment_wall_s(side)
     rec.update(status=side["status"], message=side["message"], dofs=side["mesh"]["dofs"],
                newton_iterations=side["newton_iterations_total"], steps=side["steps"],
                solve_s=side["wall_s"]["solve_s"], ranks=side["ranks"],
                git_commit=side.get("project", {}).get("git_commit", "?"))
     rec["history"] = json.loads((out / "history.json").read_text())["steps"]
     return rec
+
+
+def segment_wall_s(side: dict[str, Any]) -> float:
+    """The wall time of the earlier processes of a run resumed from a checkpoint (their set-up and
+    stepping; 0 for a run in one piece)."""
+    segments = (side.get("checkpoint") or {}).get("segments") or []
+    return sum(g["setup_s"] + g["stepping_s"] for g in segments[:-1])
 
 
 def result_dir(out: Path) -> Path:
@@ -59,9 +70,14 @@ def load_record(scene: Path, out: Path, fidelity: str | None = None) -> dict[str
     runs), or None.  The very scene: its resolved data (``extends`` followed), so a change in a
     scene it extends runs it again, and an edit of its comments does not.  Of the fidelities only
     the one the run used counts (editing another preset changes nothing the run computed); given
-    ``fidelity``, the run must have used that one, and the scene's default does not count."""
+    ``fidelity``, the run must have used that one, and the scene's default does not count.
+    A run that was interrupted with its checkpoint kept (``<out>.checkpoint``) has no record: it
+    is to be resumed."""
+    from fem.checkpoint import checkpoint_folder
     from scenes import SceneError, load_scene_data
 
+    if (checkpoint_folder(out) / "state.npz").is_file():
+        return None
     out = result_dir(out)
     try:
         side = json.loads((out / "sidecar.json").read_text())
@@ -93,7 +109,8 @@ def folder_record(scene: Path, out: Path, side: dict[str, Any] | None = None) ->
     and history, whatever scene made it (``side``: the sidecar, if read already)."""
     side = side or json.loads((out / "sidecar.json").read_text())
     return {"scene": str(scene), "exit_code": 0 if side["status"] != "incomplete" else 3,
-            "wall_s": side["wall_s"]["total_s"], "status": side["status"], "message": side["message"],
+            "wall_s": side["wall_s"]["total_s"] + segment_wall_s(side), "status": side["status"],
+            "message": side["message"],
             "dofs": side["mesh"]["dofs"], "newton_iterations": side["newton_iterations_total"],
             "steps": side["steps"], "solve_s": side["wall_s"]["solve_s"], "ranks": side["ranks"], "resumed": True,
             "git_commit": side.get("project", {}).get("git_commit", "?"),
@@ -102,14 +119,16 @@ def folder_record(scene: Path, out: Path, side: dict[str, Any] | None = None) ->
 
 def run_many(jobs: list[tuple[Path, Path]] | list[tuple[Path, Path, str]], fidelity: str = "fast", workers: int = 2,
              ranks: int = 1, report: Callable[[str], None] = print, fields: bool = True,
-             render: bool = False) -> list[dict[str, Any]]:
+             render: bool = False, checkpoint: Callable[[Path], bool] | None = None) -> list[dict[str, Any]]:
     """Run (scene, out) pairs, or (scene, out, fidelity) triples, on ``workers`` local slots;
     records in the order given.  A job whose ``out`` already holds a finished run of the same
-    resolved scene at the same fidelity is not run again (``load_record``)."""
+    resolved scene at the same fidelity is not run again (``load_record``); ``checkpoint(out)``
+    says which jobs run with ``--checkpoint`` (and so resume mid-path if they were cut off)."""
     def one(job: tuple) -> dict[str, Any]:
         scene, out, *own = job
         fid = own[0] if own else fidelity
-        rec = load_record(scene, out, fid) or run_case(scene, out, fid, ranks, fields, render)
+        rec = load_record(scene, out, fid) or run_case(scene, out, fid, ranks, fields, render,
+                                                       bool(checkpoint and checkpoint(out)))
         report(f"  {out.name}: {rec.get('status', rec.get('error'))} ({rec['wall_s']:.0f} s)")
         return rec
 

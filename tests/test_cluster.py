@@ -17,7 +17,9 @@ SCRIPTS = sorted((ROOT / "cluster").glob("*.sbatch"))
 OPTIONS = {"job-name": r"[\w.-]+", "nodes": r"\d+(-\d+)?", "ntasks": r"\d+", "cpus-per-task": r"\d+",
            "mem-per-cpu": r"\d+[KMGT]?", "mem": r"\d+[KMGT]?", "time": r"(\d+-)?\d{1,2}:\d{2}:\d{2}",
            "output": r"[\w.%-]+", "error": r"[\w.%-]+", "array": r"\d+(-\d+)?(%\d+)?",
-           "partition": r"[\w-]+", "account": r"[\w-]+"}
+           "partition": r"[\w-]+", "account": r"[\w-]+",
+           # --signal=[{R|B}:]<sig_num>[@sig_time]: the signal by number or name, seconds before the limit
+           "signal": r"([RB]:)?(\d+|[A-Z]+)(@\d+)?"}
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)

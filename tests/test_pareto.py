@@ -122,7 +122,9 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
     """A family of cheap points through the whole pipeline: one 16 x 30 mm cuff chamber, P1 at
     16 mm (a few thousand DOFs at refine = 3), three reference levels and two ladder points.
     The JSON has the reference's order and extrapolation, every point's error, the front, and
-    the figure exists."""
+    the figure exists.  The third level is an ``extra_levels`` one, run by ``--levels 1 2 3``
+    (with the reference levels checkpointing): a later invocation without ``--levels`` reads it
+    instead of dropping it, and runs nothing again."""
     small = '[geometry]\nchamber_width_mm = 16.0\nchamber_height_mm = 30.0\n\n'
     p1 = {"mesh_size_mm": 16.0, "degree": 1, "quadrature_degree": 2, "geometry_order": 1,
           "dt_initial": 0.25, "dt_min": 1e-3, "dt_max": 0.25}
@@ -131,9 +133,9 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
         overlay=small + pareto.FAMILIES["cuff_chamber"].overlay,
         ladder=(pareto.Point("loose", {**p1, "newton_rtol": 1e-5}),
                 pareto.Point("baseline", {**p1, "dt_initial": 0.1, "dt_max": 0.1})),
-        reference_solver={"rtol": 1e-9})
+        reference_solver={"rtol": 1e-9}, levels=(1, 2), extra_levels=(3,))
     monkeypatch.setattr(pareto, "FAMILIES", {"tiny": fam})
-    assert pareto.main(["--out", str(tmp_path), "--np", "1"]) == 0
+    assert pareto.main(["--out", str(tmp_path), "--np", "1", "--levels", "1", "2", "3"]) == 0
     res = json.loads((tmp_path / "tiny.json").read_text())
     ref = res["reference"]
     assert len(ref["values"]) == 3 and ref["dofs"][0] < ref["dofs"][1] < ref["dofs"][2]
@@ -151,6 +153,12 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
     # P1 this coarse is pre-asymptotic (differences 0.098, 0.070 mm: no order), and the summary says so
     assert "tiny" in summary and "Reference (refine 1, 2, 3:" in summary
     assert ("GCI, safety factor 1.25" if ref["observed_order"] else "the change between the last two levels") in summary
+    assert not list(tmp_path.glob("runs/tiny/*.checkpoint"))  # finished runs leave no checkpoint
+    ran = []
+    monkeypatch.setattr("studies.runner.run_case", lambda *a, **k: ran.append(a) or {})
+    assert pareto.main(["--out", str(tmp_path), "--np", "1"]) == 0
+    again = json.loads((tmp_path / "tiny.json").read_text())["reference"]
+    assert not ran and again["levels"] == [1, 2, 3] and again["values"] == ref["values"]
 
 
 def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
