@@ -387,7 +387,8 @@ def run_scene(
         if status == "incomplete":
             folder.write_text("INCOMPLETE", result.message + "\n")
         final = folder.commit(complete=status != "incomplete")
-        if cp is not None and not INTERRUPT["signal"]:  # a finished path: nothing left to resume
+        # nothing left to resume once the path has ended (a signal during its last step included)
+        if cp is not None and (status != "incomplete" or not INTERRUPT["signal"]):
             cp.remove()
     except (SceneError, GeometryError, MaterialError, KeyboardInterrupt):
         # raised on every rank alike (input checks, the collective writes): tidy up together

@@ -237,10 +237,12 @@ def _bending_ladder(solver: dict[str, Any]) -> tuple[Point, ...]:
 BENDING_GRID = {"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS}
 GRADED_ZONES = {"root_zone_mm": 1.0, "tip_zone_mm": 1.0, "zone_size_factor": 1.0 / 6.0, "axial_size_factor": 2.0}
 GRADED_GRID = {"mesh_size_mm": 6.0, **P2Q4, **REFERENCE_STEPS, "mesh": GRADED_ZONES}
-BENDING_WHY = ("refine = 3 of the graded grid (240,933 DOFs) costs 45 s and 7.3 GB per MUMPS factorization on 2 "
-               "ranks (measured, fem.linear_probe); the path to 185 deg takes some 270 (the uniform refine = 2 "
-               "took 271), about 3.4 h.  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; "
-               "GAMG does not converge on the actuator (results/scaling)")
+BENDING_WHY = ("refine = 3 of the graded grid (240,933 DOFs) takes about 40 s per Newton iteration on 2 ranks "
+               "(measured on its first steps), and its first step needed steps of 0.005 instead of 0.01: the path "
+               "to 185 deg is some 5-8 h, more than a session of this machine.  It is this family's extra level "
+               "(--levels 1 2 3, resumable from its checkpoint), read wherever it has finished.  Until then the 10 "
+               "mm segment on the same grid observes the order at refine 1, 2, 3; GAMG does not converge on the "
+               "actuator (results/scaling)")
 BLOCK_WHY = ("refine = 3 of the graded grid is some 2.6e5 DOFs with the block (the free actuator's alone: 240,933, "
              "45 s and 7.3 GB per MUMPS factorization on 2 ranks, measured, fem.linear_probe); its path to 100 kPa "
              "would take some 2.5 h.  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; "

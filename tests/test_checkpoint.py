@@ -123,3 +123,15 @@ def test_a_path_checkpointed_on_one_rank_resumes_on_two(tmp_path):
     a, b = radii("cut"), radii("whole")
     assert [t for t, _ in a] == pytest.approx([t for t, _ in b], abs=1e-12)
     assert [r for _, r in a] == pytest.approx([r for _, r in b], rel=1e-8)
+
+
+def test_a_signal_during_the_last_step_leaves_no_checkpoint(tmp_path, monkeypatch):
+    """The path ended on the step the signal came in: the result is complete and a checkpoint kept
+    beside it would resume past the path's end (past a stop criterion it no longer checks)."""
+    _cut_after(monkeypatch, 20)
+    try:
+        done = run(_tube("tangent"), tmp_path, "cut", checkpoint=True)
+    finally:
+        stepping.INTERRUPT["signal"] = 0
+    assert done.status == "completed" and len(done.steps) == 20
+    assert not checkpoint_folder(tmp_path / "cut").exists()
