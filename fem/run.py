@@ -78,6 +78,7 @@ def run_scene(
     converged step in ``<out>.checkpoint`` and, if one of this very run is there, resume from it
     (``fem.checkpoint``)."""
     t_start = time.perf_counter()
+    project = project_version()  # the code this process runs: read before a long run, not after it
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     fid = scene.fidelity(fidelity)
@@ -218,7 +219,7 @@ def run_scene(
             """This process's share of the path, for the record of a run that was resumed."""
             return {"steps": [first_step + 1, len(p_history)], "ranks": comm.size,
                     "stepping_s": time.perf_counter() - t_setup, "setup_s": t_setup - t_start,
-                    "project": project_version()}
+                    "project": project}
 
         def save_checkpoint(path: Any) -> None:
             meta = {"path": path.snapshot(), "p_history": p_history,
@@ -358,7 +359,7 @@ def run_scene(
                 folder.write_line_curves(name, [r["t"] for r in rows], q.curves[: len(rows)])
         folder.write_json("sidecar.json", {
             "scene": scene.name, "scene_file": scene.path, "scene_toml": scene.source, "command": command_line(),
-            "scene_data": scene.data, "project": project_version(),
+            "scene_data": scene.data, "project": project,
             "status": status, "message": result.message, "t_reached": result.t_reached,
             **({"interface_fields_at_t": peak["t"]} if mech.interfaces else {}),
             **({"peak_state": {"file": peak_file, "t": peak["t"], "step": peak["step"]}} if peak_file else {}),
