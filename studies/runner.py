@@ -127,8 +127,8 @@ def run_many(jobs: list[tuple[Path, Path]] | list[tuple[Path, Path, str]], fidel
     def one(job: tuple) -> dict[str, Any]:
         scene, out, *own = job
         fid = own[0] if own else fidelity
-        rec = load_record(scene, out, fid) or run_case(scene, out, fid, ranks, fields, render,
-                                                       bool(checkpoint and checkpoint(out)))
+        keep = {"checkpoint": True} if checkpoint and checkpoint(out) else {}
+        rec = load_record(scene, out, fid) or run_case(scene, out, fid, ranks, fields, render, **keep)
         report(f"  {out.name}: {rec.get('status', rec.get('error'))} ({rec['wall_s']:.0f} s)")
         return rec
 
