@@ -95,6 +95,7 @@ class Checkpoint:
         imap, self.bs = V.dofmap.index_map, V.dofmap.index_map_bs
         self.n_owned = imap.size_local
         self.X = V.tabulate_dof_coordinates()[: self.n_owned]
+        self._coordinates: np.ndarray | None = None  # every rank's X, on rank 0: gathered once, not per step
 
     @property
     def file(self) -> Path:
@@ -114,12 +115,15 @@ class Checkpoint:
         n = self.n_owned * self.bs
         owned = {k: (v.array_r[:n] if isinstance(v, PETSc.Vec) else np.asarray(v)[:n]).reshape(-1, self.bs)
                  for k, v in vectors.items() if v is not None}
-        parts = self.comm.gather((self.X, owned), root=0)
+        if self._coordinates is None:
+            parts_X = self.comm.gather(self.X, root=0)
+            self._coordinates = np.vstack(parts_X) if self.comm.rank == 0 else np.zeros((0, 3))
+        parts = self.comm.gather(owned, root=0)
         if self.comm.rank == 0:
             assert parts is not None
-            data = {"coordinates": np.vstack([p[0] for p in parts])}
+            data = {"coordinates": self._coordinates}
             for k in owned:
-                data[f"vec_{k}"] = np.vstack([p[1][k] for p in parts])
+                data[f"vec_{k}"] = np.vstack([p[k] for p in parts])
             for k, a in (arrays or {}).items():
                 data[f"arr_{k}"] = np.asarray(a)
             record = {"identity": self.identity, "meta": meta, "block_size": self.bs}

@@ -246,7 +246,8 @@ def run_scene(
                 checkpoint_put(getattr(path, key), vectors[key])
             checkpoint_put(mech.state.vector, vectors["u_n"])
             path.resume(meta["path"])
-            _say(comm, quiet, f"resumed from {cp.file if cp else ''}: step {first_step}, {scene.describe(path.t)}, "
+            assert cp is not None
+            _say(comm, quiet, f"resumed from {cp.file}: step {first_step}, {scene.describe(path.t)}, "
                               f"dt={path.control.dt:.3g}")
 
         say = None if quiet else (lambda m: _say(comm, False, m))
@@ -357,6 +358,7 @@ def run_scene(
         for name, q in qois.items():
             if isinstance(q, LineDeflection) and rows:
                 folder.write_line_curves(name, [r["t"] for r in rows], q.curves[: len(rows)])
+        all_segments = [*segments, segment()]  # this process's share measured once, for both figures
         folder.write_json("sidecar.json", {
             "scene": scene.name, "scene_file": scene.path, "scene_toml": scene.source, "command": command_line(),
             "scene_data": scene.data, "project": project,
@@ -381,8 +383,8 @@ def run_scene(
             "render": png, "units": "mm, N, MPa inside; pressures in the unit named by each column",
             "fields_time_axis": scene.time_axis(), "view": {"mirror": list(mirror)},
             **({"checkpoint": {"folder": str(cp.folder), "resumed_after_step": first_step if saved else None,
-                               "fields_from_step": first_step + 1, "segments": [*segments, segment()],
-                               "stepping_s_all_segments": sum(g["stepping_s"] for g in [*segments, segment()])}}
+                               "fields_from_step": first_step + 1, "segments": all_segments,
+                               "stepping_s_all_segments": sum(g["stepping_s"] for g in all_segments)}}
                if cp is not None else {}),
         })
         if status == "incomplete":
