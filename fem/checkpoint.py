@@ -32,6 +32,7 @@ that this file does not hold, and are refused before meshing.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import os
@@ -53,6 +54,13 @@ def checkpoint_folder(out: Path) -> Path:
     """Where the run on ``out`` keeps its checkpoint: ``<out>.checkpoint``, beside it."""
     out = Path(os.path.abspath(out))
     return out.with_name(f"{out.name}.checkpoint")
+
+
+def run_identity(scene: Any, fidelity_name: str, fidelity: Any) -> dict[str, Any]:
+    """What makes a checkpoint this run's: the resolved scene tables, the fidelity (name and
+    fields) and the solver as resolved (``fem.scene.resolve_run``: PETSc options, tolerance)."""
+    return {"scene_data": scene.data, "fidelity": {"name": fidelity_name, **dataclasses.asdict(fidelity)},
+            "solver": dataclasses.asdict(scene.solver)}
 
 
 def refusal(scene: Any) -> str | None:

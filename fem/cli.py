@@ -73,7 +73,13 @@ def main(argv: list[str] | None = None) -> int:
     t = sub.add_parser("check-tangent", help="compare the tangent with finite differences of the residual")
     t.add_argument("scene", type=Path)
     t.add_argument("--fidelity", default=None)
-    t.add_argument("--load", type=float, default=0.5, help="load parameter t of the checked state")
+    t.add_argument("--load", type=float, default=0.5,
+                   help="the made-up state's load, as a fraction of the path (default 0.5)")
+    t.add_argument("--at", type=Path, default=None, metavar="OUT",
+                   help="check at the last converged state of the run `fem run SCENE --out OUT --checkpoint` "
+                        "left in OUT.checkpoint (the same scene and --fidelity), at its own load")
+    t.add_argument("--h", type=float, nargs="+", default=[1e-6],
+                   help="finite-difference steps (mm per unit of a random direction; default 1e-6)")
     s = sub.add_parser("stability", help="Drucker stability of material presets")
     s.add_argument("presets", nargs="*")
     args = ap.parse_args(argv)
@@ -166,9 +172,9 @@ def _command(args: argparse.Namespace, rank0: bool) -> int:
         elif args.cmd == "check-tangent":
             from .diagnostics import tangent_check_scene
 
-            err = tangent_check_scene(args.scene, args.fidelity, args.load)
+            check = tangent_check_scene(args.scene, args.fidelity, args.load, at=args.at, steps=tuple(args.h))
             if rank0:
-                print(f"tangent vs central finite difference of the residual: relative error {err:.3e}")
+                print(check.summary())
         elif args.cmd == "stability":
             from materials.presets import law_from_preset, presets
             from materials.stability import drucker_check

@@ -25,7 +25,7 @@ from scenes import (
 )
 
 from .bordered import ArcLengthNewton, VolumeControlledNewton
-from .checkpoint import Checkpoint, checkpoint_folder, refusal
+from .checkpoint import Checkpoint, checkpoint_folder, refusal, run_identity
 from .checkpoint import put as checkpoint_put
 from .errors import SceneError
 from .imperfection import apply_imperfection
@@ -35,7 +35,7 @@ from .output import ResultFolder, check_out, command_line, project_version, vers
 from .problem import build_mechanics
 from .qoi import LineDeflection, build_qois
 from .radial import radial_inflation, radial_pressure, reference_radius
-from .scene import builder_names, load_scene
+from .scene import builder_names, load_scene, resolve_run
 from .stability import StabilityMonitor
 from .stepping import INTERRUPT, arc_length, ramp
 from .strain_range import I1barRange
@@ -81,13 +81,7 @@ def run_scene(
     project = project_version()  # the code this process runs: read before a long run, not after it
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
-    fid = scene.fidelity(fidelity)
-    fid_name = fidelity or scene.default_fidelity
-    if petsc:
-        solver_spec = dataclasses.replace(scene.solver, petsc={**scene.solver.petsc, **petsc})
-        scene = dataclasses.replace(scene, solver=solver_spec)
-    if fid.newton_rtol:  # the fidelity's own Newton tolerance (matched to its discretization error)
-        scene = dataclasses.replace(scene, solver=dataclasses.replace(scene.solver, rtol=fid.newton_rtol))
+    scene, fid, fid_name = resolve_run(scene, fidelity, petsc)
     # Every input check happens before anything is written.
     # A law's Drucker-unstable ranges are reported after the run, and only if its strains reached them.
     materials = {name: resolve_material(name, spec) for name, spec in scene.materials.items()}
@@ -166,9 +160,7 @@ def run_scene(
                                                     antisymmetric=column == ANTISYMMETRIC_EIGENVALUE_COLUMN)
         cp = None
         if checkpoint:
-            identity = {"scene_data": scene.data, "fidelity": {"name": fid_name, **dataclasses.asdict(fid)},
-                        "solver": dataclasses.asdict(scene.solver)}
-            cp = Checkpoint(checkpoint_folder(final_out), identity, mech.V, comm)
+            cp = Checkpoint(checkpoint_folder(final_out), run_identity(scene, fid_name, fid), mech.V, comm)
         saved = cp.load() if cp is not None and cp.exists() else None
         t_setup = time.perf_counter()
 

@@ -36,6 +36,22 @@ def load_scene(path: str | Path) -> Scene:
     return check_scene(scenes.load_scene(path))
 
 
+def resolve_run(scene: Scene, fidelity: str | None = None,
+                petsc: dict[str, Any] | None = None) -> tuple[Scene, scenes.Fidelity, str]:
+    """The scene as a run at ``fidelity`` solves it: (scene, fidelity, its name).  The solver gets
+    the extra PETSc options and the fidelity's own Newton tolerance (matched to its
+    discretization error) if it has one.  ``fem run`` and every diagnostic that rebuilds a
+    run's problem (``fem check-tangent --at``) resolve it here, so they agree on it."""
+    fid = scene.fidelity(fidelity)
+    name = fidelity or scene.default_fidelity
+    solver = scene.solver
+    if petsc:
+        solver = dataclasses.replace(solver, petsc={**solver.petsc, **petsc})
+    if fid.newton_rtol:
+        solver = dataclasses.replace(solver, rtol=fid.newton_rtol)
+    return dataclasses.replace(scene, solver=solver), fid, name
+
+
 def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> Scene:
     """``scenes.scene_from_dict`` followed by ``check_scene``."""
     return check_scene(scenes.scene_from_dict(data, source=source, path=path))

@@ -135,3 +135,29 @@ def test_a_signal_during_the_last_step_leaves_no_checkpoint(tmp_path, monkeypatc
         stepping.INTERRUPT["signal"] = 0
     assert done.status == "completed" and len(done.steps) == 20
     assert not checkpoint_folder(tmp_path / "cut").exists()
+
+
+def test_the_tangent_is_checked_at_a_checkpointed_state(tmp_path, monkeypatch):
+    """``fem check-tangent --at OUT`` rebuilds the run's problem and puts the checkpoint's state
+    back at its load: the residual there is the one Newton converged to (a wrong state or load is
+    off by the whole pressure), and the tangent matches the central difference of the residual
+    (second order in h: 100x smaller h, about 1e4x smaller error until rounding)."""
+    from fem.diagnostics import tangent_check_scene
+
+    scene = _tube("tangent")
+    _cut_after(monkeypatch, 4)
+    try:
+        cut = run(scene, tmp_path, "cut", checkpoint=True)
+    finally:
+        stepping.INTERRUPT["signal"] = 0
+    check = tangent_check_scene(scene, at=tmp_path / "cut", steps=(1e-4, 1e-6))
+    last = cut.steps[-1]
+    assert check.t == pytest.approx(last["t"], abs=1e-14)
+    assert check.residual_norm_N == pytest.approx(last["residual_norm_N"], rel=1e-3)
+    made_up = tangent_check_scene(scene, load=last["t"] / scene.t_end)
+    assert made_up.residual_norm_N > 1e6 * check.residual_norm_N
+    assert check.errors[1e-6] < 1e-7
+    assert check.errors[1e-6] < 1e-2 * check.errors[1e-4]
+    other = variant("tube_fiber", dt_initial=0.05, dt_max=0.1)
+    with pytest.raises(SceneError, match=r"written by another run \(fidelity\.dt_max differs\)"):
+        tangent_check_scene(other, at=tmp_path / "cut")
