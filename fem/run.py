@@ -20,7 +20,6 @@ from scenes import (
     ANTISYMMETRIC_EIGENVALUE_COLUMN,
     EIGENVALUE_COLUMN,
     NEGATIVE_COUNT_COLUMNS,
-    PRESSURE_UNITS_TO_MPA,
     Scene,
 )
 
@@ -34,7 +33,7 @@ from .newton import MinDetF, NewtonSolver
 from .output import ResultFolder, check_out, command_line, project_version, versions
 from .problem import build_mechanics
 from .qoi import LineDeflection, build_qois
-from .radial import radial_inflation, radial_pressure, reference_radius
+from .record import compare_with_reference, history_rows, history_units, material_record, peak_memory, viscous_record
 from .scene import builder_names, load_scene, resolve_run
 from .stability import StabilityMonitor
 from .stepping import INTERRUPT, arc_length, ramp
@@ -264,57 +263,16 @@ def run_scene(
             result = dataclasses.replace(result, message=f"{result.message}; {why_short}")
         for line in strain_range.warnings():
             _say(comm, False, line)
-        viscous = _viscous_record(mech, result.steps)
+        viscous = viscous_record(mech, result.steps)
         if viscous and viscous["last_force_ratio"] > 0.0:
             share = f"{viscous['last_force_ratio']:.3g}"
             result = dataclasses.replace(result, message=f"{result.message}; the last state is not an elastic "
                                          f"equilibrium: the viscous regularization carries {share} x the applied "
                                          "load there (it did not settle without it)")
 
-        rows = []
-        for k, s in enumerate(result.steps):
-            rows.append({"step": s.step, "t": s.t, "dt": s.dt,
-                         **{f"p{i}_{p.unit}": p_history[k][i] / PRESSURE_UNITS_TO_MPA[p.unit]
-                            for i, p in enumerate(scene.pressures)},
-                         **{f"added_volume{i}_mL": p.added_volume_mm3(s.t) / 1e3
-                            for i, p in enumerate(scene.pressures) if p.control == "volume"},
-                         "newton_iterations": s.newton_iterations, "linear_iterations": s.linear_iterations,
-                         "residual_norm_N": s.residual_norm,
-                         "min_detF": s.min_detF, "wall_s": s.wall_s, "assemble_s": s.assemble_s,
-                         "linear_solve_s": s.solve_s, **s.values})
-        units = {"t": "-", "dt": "-", "residual_norm_N": "N", "wall_s": "s", "assemble_s": "s",
-                 "linear_solve_s": "s", **{f"p{i}_{p.unit}": p.unit for i, p in enumerate(scene.pressures)},
-                 **{f"added_volume{i}_mL": "mL" for i, p in enumerate(scene.pressures) if p.control == "volume"},
-                 **{q.name: q.unit or _unit_from_name(q.name) for q in scene.qois},
-                 **{column: "MPa/mm^2" for column in monitors},
-                 **{NEGATIVE_COUNT_COLUMNS[column]: "-" for column in monitors},
-                 **({"stabilization_viscosity_MPa_s": "MPa s", "stabilization_force_ratio": "-",
-                     "stabilization_dissipated_mJ": "mJ"} if mech.stabilization is not None else {})}
-        error_rel = None
-        if ref is not None and rows:
-            mat = materials[next(iter(materials))]
-            shape = "tube" if ref.kind == "radial_tube" else "sphere"
-            A, B = scene.geometry["inner_radius_mm"], scene.geometry["outer_radius_mm"]
-            vc = mech.volume_control
-            if vc is None and not arc:  # pressure given: compare the inner radius
-                exact = radial_inflation(mat, A, B, [ps[0] for ps in p_history], shape, ref.n_elements)
-                for r, e in zip(rows, exact):
-                    ok = math.isfinite(e)  # no exact state above the exact pressure maximum
-                    r[f"reference_{ref.qoi}"] = float(e) if ok else None
-                    r["error_rel"] = abs(r[ref.qoi] - e) / abs(e) if ok else None
-                units[f"reference_{ref.qoi}"] = units.get(ref.qoi, "")
-            else:  # compare the pressure the exact solution needs at a radius: the one that encloses the
-                # prescribed volume, or under arc length (which may pass the pressure maximum) the FEM's own
-                radii = ([r[ref.qoi] for r in rows] if arc else
-                         [reference_radius(shape, vc.spec, vc.V0_mm3, r["t"], A) for r in rows])
-                exact = radial_pressure(mat, A, B, radii, shape, ref.n_elements)
-                p_max = max(abs(e) for e in exact)
-                for r, ps, e, ra in zip(rows, p_history, exact, radii):
-                    r["reference_inner_radius_mm"] = ra
-                    r["reference_pressure_MPa"] = float(e)
-                    r["error_rel"] = abs(ps[0] - e) / p_max  # relative to the largest pressure of the run
-                units.update(reference_inner_radius_mm="mm", reference_pressure_MPa="MPa")
-            error_rel = max((r["error_rel"] for r in rows if r["error_rel"] is not None), default=None)
+        rows = history_rows(scene, result.steps, p_history)
+        units = history_units(scene, list(monitors), mech.stabilization is not None)
+        error_rel = compare_with_reference(scene, materials, mech, rows, units, p_history, arc)
         t_ref = time.perf_counter()
 
         status = ("stopped" if result.stopped_early else "completed") if result.completed else "incomplete"
@@ -359,7 +317,7 @@ def run_scene(
             **({"peak_state": {"file": peak_file, "t": peak["t"], "step": peak["step"]}} if peak_file else {}),
             "fidelity": {"name": fid_name, **dataclasses.asdict(fid)},
             "geometry": {"builder": scene.geometry_builder, **scene.mesh_geometry(fid)},
-            "materials": {n: {**_material_record(m), **strain_range.record(n)} for n, m in materials.items()},
+            "materials": {n: {**material_record(m), **strain_range.record(n)} for n, m in materials.items()},
             "solver": {"petsc_options": solver.options(), "spec": dataclasses.asdict(scene.solver),
                        "linear_choice": solver.linear_choice,
                        "mumps_estimate_MiB": solver.mumps_estimate_MiB,
@@ -404,17 +362,6 @@ def run_scene(
                       rows, error_rel)
 
 
-def peak_memory(comm: MPI.Comm, dofs: int) -> dict[str, float]:
-    """The peak resident set size of the ranks so far (MiB): the largest rank and the sum, and
-    the sum per DOF (KiB), which is what a bigger mesh or more nodes scales."""
-    import resource
-
-    mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
-    biggest, total = comm.allreduce(mib, op=MPI.MAX), comm.allreduce(mib, op=MPI.SUM)
-    return {"peak_rss_MiB_max_rank": round(biggest, 1), "peak_rss_MiB_sum": round(total, 1),
-            "peak_rss_KiB_per_dof": round(1024.0 * total / max(dofs, 1), 3)}
-
-
 def rerun_scene(result: Path, out: Path | None = None, **kw: Any) -> RunSummary:
     """Run again what made a result folder: the resolved scene tables, the fidelity and the
     PETSc options its sidecar recorded (``fem rerun RESULT_DIR``), into ``out`` (default
@@ -431,34 +378,3 @@ def rerun_scene(result: Path, out: Path | None = None, **kw: Any) -> RunSummary:
     scene = scene_from_dict(data, source=side.get("scene_toml", ""), path=side.get("scene_file", ""))
     target = Path(out) if out else Path(result).with_name(Path(result).name + "-rerun")
     return run_scene(scene, fid, target, petsc=petsc, **kw)
-
-
-def _unit_from_name(name: str) -> str:
-    for suffix in ("mm", "mm3", "kPa", "MPa", "deg", "N", "mL", "mmHg"):
-        if name.endswith("_" + suffix):
-            return suffix
-    return ""
-
-
-def _material_record(m) -> dict[str, Any]:
-    rec: dict[str, Any] = {"law": type(m.iso).__name__, "params": dataclasses.asdict(m.iso),
-                           "mu0_MPa": m.iso.mu0, "kappa_MPa": m.vol.kappa_MPa,
-                           "fibers": [{"E_MPa": f.E_MPa, **dataclasses.asdict(s)} for f, s in m.fibers],
-                           "density_kg_m3": m.density_kg_m3, "drucker_unstable_in": m.stability.summary()}
-    if hasattr(m.iso, "coeffs"):
-        rec["energy_series"] = {"coeffs_MPa": list(m.iso.coeffs), "exponents": list(m.iso.exponents),
-                                "fit_error_rel": m.iso.fit_error}
-    return rec
-
-
-def _viscous_record(mech: Any, steps: list) -> dict[str, Any] | None:
-    """What the viscous regularization did on the path (None when the scene has none): where it
-    was on, the largest share of the load it carried, and that share at the last state."""
-    if mech.stabilization is None:
-        return None
-    on = [s for s in steps if s.values.get("stabilization_viscosity_MPa_s", 0.0) > 0.0]
-    ratios = [s.values.get("stabilization_force_ratio", 0.0) for s in steps]
-    return {"eta0_MPa_s": mech.stabilization.eta0, "steps_with_viscosity": len(on),
-            "t_first": on[0].t if on else None, "t_last": on[-1].t if on else None,
-            "max_force_ratio": max(ratios, default=0.0), "last_force_ratio": ratios[-1] if ratios else 0.0,
-            "dissipated_mJ": mech.stabilization.dissipated_mJ}
