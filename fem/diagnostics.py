@@ -22,7 +22,9 @@ from .errors import SceneError
 from .problem import Mechanics
 
 
-def tangent_error(mech: Mechanics, h: float = 1e-6, seed: int = 0) -> float:
+def tangent_errors(mech: Mechanics, steps: tuple[float, ...] = (1e-6,), seed: int = 0) -> dict[float, float]:
+    """The relative error of K d against the central difference of R for each step h, with one
+    random direction d: the forms, the tangent and K d are made once for all the steps."""
     R, K = fem.form(mech.R), fem.form(mech.dR)
     u = mech.state  # the Newton unknown: u, or (u, p) in the mixed formulation
     rng = np.random.default_rng(seed + mech.mesh.comm.rank)
@@ -42,14 +44,21 @@ def tangent_error(mech: Mechanics, h: float = 1e-6, seed: int = 0) -> float:
         b.ghostUpdate(addv=fpetsc.PETSc.InsertMode.ADD, mode=fpetsc.PETSc.ScatterMode.REVERSE)
         return b
 
-    fd = residual(h)
-    fd.axpy(-1.0, residual(-h))
-    fd.scale(1.0 / (2 * h))
+    errors = {}
+    for h in steps:
+        fd = residual(h)
+        fd.axpy(-1.0, residual(-h))
+        fd.scale(1.0 / (2 * h))
+        fd.axpy(-1.0, Kd)
+        errors[h] = fd.norm() / Kd.norm()
     u.x.array[:] = base
     u.x.scatter_forward()
-    diff = fd.copy()
-    diff.axpy(-1.0, Kd)
-    return diff.norm() / Kd.norm()
+    return errors
+
+
+def tangent_error(mech: Mechanics, h: float = 1e-6, seed: int = 0) -> float:
+    """``tangent_errors`` for one step h."""
+    return tangent_errors(mech, (h,), seed)[h]
 
 
 @dataclass
@@ -122,4 +131,4 @@ def tangent_check_scene(scene: Scene | Path, fidelity: str | None = None, load: 
             mech.state.x.array[mech.u_map] = mech.u.x.array
             mech.state.x.scatter_forward()
         state = "a made-up smooth state"
-    return TangentCheck(state, t, _residual_norm(mech), {h: tangent_error(mech, h) for h in steps})
+    return TangentCheck(state, t, _residual_norm(mech), tangent_errors(mech, steps))

@@ -141,7 +141,7 @@ def test_the_tangent_is_checked_at_a_checkpointed_state(tmp_path, monkeypatch):
     """``fem check-tangent --at OUT`` rebuilds the run's problem and puts the checkpoint's state
     back at its load: the residual there is the one Newton converged to (a wrong state or load is
     off by the whole pressure), and the tangent matches the central difference of the residual
-    (second order in h: 100x smaller h, about 1e4x smaller error until rounding)."""
+    (second order in h: 100x smaller h, at least 100x smaller error until rounding)."""
     from fem.diagnostics import tangent_check_scene
 
     scene = _tube("tangent")
