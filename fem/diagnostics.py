@@ -83,7 +83,7 @@ def _residual_norm(mech: Mechanics) -> float:
     return float(b.norm())
 
 
-def tangent_check_scene(scene: Scene | Path, fidelity: str | None = None, load: float = 0.5,
+def tangent_check_scene(scene: Scene | str | Path, fidelity: str | None = None, load: float = 0.5,
                         at: Path | None = None, steps: tuple[float, ...] = (1e-6,),
                         comm: MPI.Comm = MPI.COMM_WORLD) -> TangentCheck:
     """The tangent of a scene against finite differences of its residual, at one of two states:
@@ -100,10 +100,8 @@ def tangent_check_scene(scene: Scene | Path, fidelity: str | None = None, load: 
 
     from .checkpoint import Checkpoint, checkpoint_folder, put, run_identity
     from .problem import build_mechanics
-    from .scene import load_scene, resolve_run
+    from .scene import resolve_run
 
-    if not isinstance(scene, Scene):
-        scene = load_scene(scene)
     scene, fid, fid_name = resolve_run(scene, fidelity)
     mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
                                      fid.geometry_order, comm, refine=fid.refine, cell=fid.cell)

@@ -34,7 +34,7 @@ from .output import ResultFolder, check_out, command_line, project_version, vers
 from .problem import build_mechanics
 from .qoi import LineDeflection, build_qois
 from .record import compare_with_reference, history_rows, history_units, material_record, peak_memory, viscous_record
-from .scene import builder_names, load_scene, resolve_run
+from .scene import builder_names, resolve_run
 from .stability import StabilityMonitor
 from .stepping import INTERRUPT, arc_length, ramp
 from .strain_range import I1barRange
@@ -78,8 +78,6 @@ def run_scene(
     (``fem.checkpoint``)."""
     t_start = time.perf_counter()
     project = project_version()  # the code this process runs: read before a long run, not after it
-    if not isinstance(scene, Scene):
-        scene = load_scene(scene)
     scene, fid, fid_name = resolve_run(scene, fidelity, petsc)
     # Every input check happens before anything is written.
     # A law's Drucker-unstable ranges are reported after the run, and only if its strains reached them.

@@ -36,12 +36,15 @@ def load_scene(path: str | Path) -> Scene:
     return check_scene(scenes.load_scene(path))
 
 
-def resolve_run(scene: Scene, fidelity: str | None = None,
+def resolve_run(scene: Scene | str | Path, fidelity: str | None = None,
                 petsc: dict[str, Any] | None = None) -> tuple[Scene, scenes.Fidelity, str]:
-    """The scene as a run at ``fidelity`` solves it: (scene, fidelity, its name).  The solver gets
-    the extra PETSc options and the fidelity's own Newton tolerance (matched to its
-    discretization error) if it has one.  ``fem run`` and every diagnostic that rebuilds a
-    run's problem (``fem check-tangent --at``) resolve it here, so they agree on it."""
+    """The scene (or the scene file, read by ``load_scene``) as a run at ``fidelity`` solves it:
+    (scene, fidelity, its name).  The solver gets the extra PETSc options and the fidelity's own
+    Newton tolerance (matched to its discretization error) if it has one.  ``fem run`` and every
+    diagnostic that rebuilds a run's problem (``fem check-tangent --at``) resolve it here, so they
+    agree on it."""
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
     fid = scene.fidelity(fidelity)
     name = fidelity or scene.default_fidelity
     solver = scene.solver

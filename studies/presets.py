@@ -33,7 +33,8 @@ from pathlib import Path
 from typing import Any
 
 from .cases import CASES, key_number, shipped_cases
-from .pareto import OLD_BENDING_SOLVER, overlay
+from .pareto import overlay
+from .pareto_families import OLD_BENDING_SOLVER
 from .runner import read_sidecar, run_many
 
 # The fast fidelity of before: its own Newton tolerance unset (0, so the solver's rtol applies)

@@ -1,7 +1,7 @@
-"""The speed-accuracy study (studies/pareto.py) and the nested refinement it rests on
-(``fidelity.refine``): Richardson extrapolation against a known expansion, the history
-interpolants against polynomials, the refined grid against hand counts, and the study's
-pipeline on a small scene."""
+"""The speed-accuracy study (studies/pareto.py, pareto_families.py, pareto_qois.py, richardson.py)
+and the nested refinement it rests on (``fidelity.refine``): Richardson extrapolation against a
+known expansion, the history interpolants against polynomials, the refined grid against hand
+counts, and the study's pipeline on a small scene."""
 
 import dataclasses
 import json
@@ -14,7 +14,7 @@ from mpi4py import MPI
 
 from geometry import GeometryError, create_mesh
 from scenes.schema import MESH_KEYS
-from studies import pareto
+from studies import pareto, pareto_families, pareto_qois, richardson
 
 from conftest import ROOT
 
@@ -22,8 +22,8 @@ from conftest import ROOT
 @pytest.mark.parametrize("p", [1.0, 2.0, 3.5])
 def test_richardson_recovers_order_and_limit_of_an_exact_expansion(p):
     """f(h) = f_inf + C h^p on h = 1, 1/2, 1/3: the order and the limit come back exactly."""
-    f = tuple(7.0 - 0.8 * (1.0 / r) ** p for r in pareto.LEVELS)
-    res = pareto.richardson(f)
+    f = tuple(7.0 - 0.8 * (1.0 / r) ** p for r in richardson.LEVELS)
+    res = richardson.richardson(f)
     assert res["observed_order"] == pytest.approx(p, rel=1e-8)
     assert res["extrapolated"] == pytest.approx(7.0, rel=1e-10)
     assert res["error_estimate"] == pytest.approx(1.25 * abs(7.0 - f[2]), rel=1e-6)
@@ -32,17 +32,17 @@ def test_richardson_recovers_order_and_limit_of_an_exact_expansion(p):
 def test_richardson_with_a_higher_order_term_estimates_the_error_it_makes():
     """With a second term the estimate is not exact, but the GCI bounds the finest level's
     true error (the reason for the safety factor)."""
-    f = tuple(3.0 + 0.5 / r ** 2 + 0.2 / r ** 3 for r in pareto.LEVELS)
-    res = pareto.richardson(f)
+    f = tuple(3.0 + 0.5 / r ** 2 + 0.2 / r ** 3 for r in richardson.LEVELS)
+    res = richardson.richardson(f)
     assert 2.0 < res["observed_order"] < 3.0
     assert abs(f[2] - 3.0) <= res["error_estimate"] + abs(res["extrapolated"] - 3.0)
     assert abs(res["extrapolated"] - 3.0) < 0.2 * abs(f[2] - 3.0)
 
 
 def test_richardson_refuses_an_order_where_differences_grow_or_change_sign():
-    assert pareto.observed_order((1.0, 1.1, 1.05)) is None  # oscillating
-    assert pareto.observed_order((1.0, 1.1, 1.3)) is None  # growing
-    res = pareto.richardson((1.0, 1.1, 1.05))
+    assert richardson.observed_order((1.0, 1.1, 1.05)) is None  # oscillating
+    assert richardson.observed_order((1.0, 1.1, 1.3)) is None  # growing
+    res = richardson.richardson((1.0, 1.1, 1.05))
     assert res["observed_order"] is None and res["error_estimate"] == pytest.approx(0.05)
 
 
@@ -52,14 +52,14 @@ def test_history_interpolants_are_exact_on_quadratics():
     p = np.array([0.0, 3.0, 7.5, 20.0, 41.0, 70.0, 95.0, 130.0])
     y = 0.01 * p ** 2 + 0.3 * p
     for x0 in (5.0, 40.0, 100.0, 129.0):
-        assert pareto._quadratic_at(p, y, x0) == pytest.approx(0.01 * x0 ** 2 + 0.3 * x0, rel=1e-12)
+        assert pareto_qois.quadratic_at(p, y, x0) == pytest.approx(0.01 * x0 ** 2 + 0.3 * x0, rel=1e-12)
     level = 0.01 * 111.0 ** 2 + 0.3 * 111.0
-    assert pareto.crossing(p, y, level) == pytest.approx(111.0, rel=1e-12)
+    assert pareto_qois.crossing(p, y, level) == pytest.approx(111.0, rel=1e-12)
     assert abs(np.interp(level, y, p) - 111.0) > 0.5  # what linear interpolation would give
-    assert pareto._quadratic_at(p, y, 131.0) is None and pareto.crossing(p, y, 1e6) is None
+    assert pareto_qois.quadratic_at(p, y, 131.0) is None and pareto_qois.crossing(p, y, 1e6) is None
     # a last step that landed on the target up to rounding (119.99999999999999 mmHg) reaches it
     q = np.array([0.0, 48.26, 96.52, 119.99999999999999])
-    assert pareto._quadratic_at(q, q ** 2, 120.0) == pytest.approx(14400.0, rel=1e-12)
+    assert pareto_qois.quadratic_at(q, q ** 2, 120.0) == pytest.approx(14400.0, rel=1e-12)
 
 
 def test_front_keeps_only_points_nothing_beats():
@@ -128,11 +128,11 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
     small = '[geometry]\nchamber_width_mm = 16.0\nchamber_height_mm = 30.0\n\n'
     p1 = {"mesh_size_mm": 16.0, "degree": 1, "quadrature_degree": 2, "geometry_order": 1,
           "dt_initial": 0.25, "dt_min": 1e-3, "dt_max": 0.25}
-    fam = pareto.Family(
-        case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=pareto.cuff_qois, grid=p1,
+    fam = pareto_families.Family(
+        case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=pareto_qois.cuff_qois, grid=p1,
         overlay=small + pareto.FAMILIES["cuff_chamber"].overlay,
-        ladder=(pareto.Point("loose", {**p1, "newton_rtol": 1e-5}),
-                pareto.Point("baseline", {**p1, "dt_initial": 0.1, "dt_max": 0.1})),
+        ladder=(pareto_families.Point("loose", {**p1, "newton_rtol": 1e-5}),
+                pareto_families.Point("baseline", {**p1, "dt_initial": 0.1, "dt_max": 0.1})),
         reference_solver={"rtol": 1e-9}, levels=(1, 2), extra_levels=(3,))
     monkeypatch.setattr(pareto, "FAMILIES", {"tiny": fam})
     assert pareto.main(["--out", str(tmp_path), "--np", "1", "--levels", "1", "2", "3"]) == 0
@@ -259,9 +259,9 @@ def test_a_cross_check_reports_its_own_order_and_limit():
     fam = pareto.FAMILIES["bending_free"]
     short, st = fam.cross_checks
     assert st.fidelity == {"cell": "hexahedron"} and st.overlay == short.overlay
-    assert st.grid == short.grid == pareto.BENDING_GRID != fam.grid
+    assert st.grid == short.grid == pareto_families.BENDING_GRID != fam.grid
     rows = [{"label": f"cross_{st.name}_r{r}", st.key: 9.0 - 2.0 / r ** 2, "dofs": r, "wall_s": 1.0,
-             "newton_iterations": 1} for r in pareto.LEVELS]
+             "newton_iterations": 1} for r in richardson.LEVELS]
     rows.append({"label": "baseline", "p180_kPa": 120.0, "wall_s": 1.0})
     res = pareto.analyse("bending_free", fam, rows)
     first, cc = res["cross_checks"]
@@ -278,9 +278,10 @@ def test_the_bending_references_take_their_order_from_the_graded_segment(tmp_pat
     share the grid and the study's runs (the same folder)."""
     free, block = pareto.FAMILIES["bending_free"], pareto.FAMILIES["bending_block"]
     st = free.order_study
-    assert st is pareto.SHORT_GRADED and free.grid == st.grid == pareto.GRADED_GRID
-    assert dataclasses.replace(st, name=pareto.SHORT.name, grid=pareto.SHORT.grid) == pareto.SHORT
-    assert block.order_study is st and block.grid == pareto.GRADED_GRID
+    assert st is pareto_families.SHORT_GRADED and free.grid == st.grid == pareto_families.GRADED_GRID
+    short = pareto_families.SHORT
+    assert dataclasses.replace(st, name=short.name, grid=short.grid) == short
+    assert block.order_study is st and block.grid == pareto_families.GRADED_GRID
     orders = [{lab: (path.read_text(), folder) for lab, path, folder, _ in pareto.jobs(name, fam, tmp_path / name)
                if lab.startswith("order_")} for name, fam in (("bending_free", free), ("bending_block", block))]
     assert [o[0] for o in orders[0].values()] == [o[0] for o in orders[1].values()]
@@ -308,7 +309,7 @@ def test_an_order_study_row_of_the_block_family_reads_the_study_quantities():
     row = pareto.record("order_r2", rec, fam, None)
     assert row["angle_deg_at_40kPa"] == pytest.approx(8.0, rel=1e-12) and "block_force_N_at_75kPa" not in row
     free = pareto.FAMILIES["bending_free"]
-    cross = pareto.record(f"cross_{pareto.SHORT_HEX.name}_r1", rec, free, None)
+    cross = pareto.record(f"cross_{pareto_families.SHORT_HEX.name}_r1", rec, free, None)
     assert set(cross) >= {"angle_deg_at_40kPa"} and "p180_kPa" not in cross
     with pytest.raises(KeyError, match="block_force_N"):
         pareto.record("reference_r2", rec, fam, None)  # a reference level is read for the block force
@@ -335,7 +336,7 @@ def test_the_cuff_families_baselines_are_the_shipped_default_and_models_a_b_borr
         assert [s.qoi for s in base.stop] == ["pressure_mmHg"], name
     fam = pareto.FAMILIES["cuff_modelA"]
     jobs, periodic = made["cuff_modelA"], made["cuff_periodic"]
-    for r in pareto.LEVELS:
+    for r in richardson.LEVELS:
         for model in ("cuff_modelA", "cuff_modelB"):
             assert made[model][f"order_r{r}"] != periodic[f"order_r{r}"]
             assert made[model][f"order_r{r}"].read_text() == periodic[f"order_r{r}"].read_text()
@@ -343,8 +344,8 @@ def test_the_cuff_families_baselines_are_the_shipped_default_and_models_a_b_borr
     order = load_scene(jobs["order_r3"])
     assert order.geometry["periodic"] is True and order.fidelity("point").mesh_size_mm == 16.0
     assert order.fidelity("point").refine == 3 and load_scene(jobs["reference_r2"]).fidelity("point").refine == 2
-    exact = {r: 20.0 - 4.0 / r ** 2 for r in pareto.LEVELS}  # f(h) = f_inf - c h^2, h = 1 / r
-    rows = [{"label": f"order_r{r}", "inflation_mm_at_120mmHg": exact[r]} for r in pareto.LEVELS]
+    exact = {r: 20.0 - 4.0 / r ** 2 for r in richardson.LEVELS}  # f(h) = f_inf - c h^2, h = 1 / r
+    rows = [{"label": f"order_r{r}", "inflation_mm_at_120mmHg": exact[r]} for r in richardson.LEVELS]
     rows += [{"label": f"reference_r{r}", "inflation_mm_at_120mmHg": 25.0 - 6.0 / r ** 2, "dofs": r, "wall_s": 1.0}
              for r in (1, 2)]
     ref = pareto.analyse("cuff_modelA", fam, rows)["reference"]
