@@ -116,14 +116,20 @@ def base_petsc_options(spec: SolverSpec, mixed: bool = False) -> dict[str, Any]:
 
 
 # The solvers' memory (factors, workspace, BDDC's Schur complements; the resident growth of the
-# solve, summed over the ranks) against DOFs N and ranks p, MiB = c N^a p^b, fitted by ``make
-# scaling`` on the P2 bending actuator at 80,487 and 201,255 DOFs on 2, 4 and 8 ranks
-# (studies/bddc_study.py, results/scaling/bddc_memory.json; residuals within 4 % for MUMPS, 2 % for
-# BDDC; a second invocation gave MUMPS p^0.35, BDDC the same to 1 %).  MUMPS's sum grows with the
-# ranks (each holds its own fronts' workspace); BDDC's hardly (its subdomain LUs shrink as its deluxe
-# interface blocks grow), and it grows faster with N (dense face Schur complements).  Beyond 8
-# ranks and 2e5 DOFs both are extrapolations.
-MEMORY_FITS = {"mumps": (6.44e-4, 1.284, 0.243), "bddc": (3.29e-4, 1.374, 0.053)}
+# solve, summed over the ranks) against DOFs N and ranks p, MiB = c N^a p^b, fitted by least squares
+# in log space on every P2 bending-actuator probe of ``make scaling`` from 45,711 to 370,971 DOFs on
+# 2, 4 and 8 ranks (results/scaling/probes/8-10-16_dragon_skin_10_free-h*-{mumps,bddc}-*.json:
+# 8 MUMPS and 9 BDDC points; measured / fitted within -9.6..+10.3 % for MUMPS, -6.2..+5.7 % for
+# BDDC).  Fitted without the 370,971-DOF point, each law predicts it to -0.9 % (MUMPS) and
+# -12 % (BDDC).  The pair before this one (MUMPS 6.44e-4 N^1.284 p^0.243, BDDC 3.29e-4 N^1.374
+# p^0.053: two sizes) was 10 % above MUMPS there.  MUMPS's sum grows with the ranks (each holds its
+# own fronts' workspace); BDDC's hardly (its subdomain LUs shrink as its deluxe interface blocks
+# grow), and it grows faster with N (dense face Schur complements).  A grid unlike the uniform
+# one fills more: the graded reference grid (0.33 mm zones beside 6 mm elements) took about 7.3 GB
+# at 240,933 DOFs on 2 ranks (fem.linear_probe), some 1.2x this fit.  So a run reads MUMPS's own analysis first
+# (``fem.mumps_memory``) and this fit only where that analysis fails.  Beyond 8 ranks and 3.7e5
+# DOFs both are extrapolations.
+MEMORY_FITS = {"mumps": (8.04e-4, 1.255, 0.306), "bddc": (2.72e-4, 1.390, 0.055)}
 AUTO_MEMORY_FRACTION = 0.8  # of the memory the nodes have available when the run starts
 
 

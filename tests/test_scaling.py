@@ -133,7 +133,7 @@ def test_quick_scaling_writes_its_record(tmp_path):
 def test_auto_chooses_by_the_memory_each_solver_would_need():
     from fem.petsc_options import choose_linear, mumps_memory_MiB, solver_memory_MiB
 
-    need = mumps_memory_MiB(1_000_000)  # 1e6 P2 DOFs on 2 ranks: about 34 GiB by the actuator's measured fit
+    need = mumps_memory_MiB(1_000_000)  # 1e6 P2 DOFs on 2 ranks: about 33 GiB by the actuator's measured fit
     assert 20 * 1024 < need < 50 * 1024
     assert choose_linear(1_000_000, available_MiB=2 * need)[0] == "mumps"
     solver, why = choose_linear(1_000_000, available_MiB=need)  # 80 % of it is not enough, nor is BDDC's more
