@@ -55,7 +55,7 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     from .errors import SceneError
     from .matis import SubdomainTangent, dof_coordinates
     from .mumps_memory import analysis_memory_MiB, subdomain_memory_MiB
-    from .newton import field_split, rigid_body_modes
+    from .nullspace import field_split, rigid_body_modes
     from .output import versions
     from .petsc_options import base_petsc_options
     from .problem import build_mechanics
