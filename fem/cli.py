@@ -1,4 +1,4 @@
-"""Command line: ``python -m fem run|mesh|check-tangent|stability ...``.
+"""Command line: ``python -m fem run|rerun|progress|mesh|check-tangent|stability ...``.
 
 Bad input ends with one line ``error: ...`` and exit code 2; a load ramp that cannot be
 completed ends with exit code 3 (its converged steps are kept, marked INCOMPLETE).
@@ -65,6 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     rr.add_argument("--no-fields", action="store_true")
     rr.add_argument("--no-render", action="store_true")
     rr.add_argument("--quiet", action="store_true")
+    pg = sub.add_parser("progress", help="how far the checkpointed run on OUT has got (fem run --checkpoint --out "
+                        "OUT), and an estimate of the steps and the time left; no MPI, safe while it runs")
+    pg.add_argument("out", type=Path, metavar="OUT")
+    pg.add_argument("--json", action="store_true", help="print the record as JSON")
     m = sub.add_parser("mesh", help="write the scene's tagged mesh for ParaView or another solver")
     m.add_argument("scene", type=Path)
     m.add_argument("--format", choices=["vtu", "inp", "msh"], default="vtu")
@@ -83,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("stability", help="Drucker stability of material presets")
     s.add_argument("presets", nargs="*")
     args = ap.parse_args(argv)
+    if args.cmd == "progress":  # one process, no MPI or dolfinx: it may be asked beside the running job
+        return _progress(args)
 
     import dolfinx  # noqa: F401  (its import configures logging; quiet it afterwards)
     from mpi4py import MPI
@@ -119,6 +125,18 @@ def main(argv: list[str] | None = None) -> int:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
         INTERRUPT["signal"] = 0
+
+
+def _progress(args: argparse.Namespace) -> int:
+    from .progress import progress_json, read_progress
+
+    try:
+        prog = read_progress(args.out)
+    except SceneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    print(progress_json(prog) if args.json else prog.summary())
+    return 0
 
 
 def _abort_all_ranks(exc: Exception) -> None:

@@ -161,3 +161,33 @@ def test_the_tangent_is_checked_at_a_checkpointed_state(tmp_path, monkeypatch):
     other = variant("tube_fiber", dt_initial=0.05, dt_max=0.1)
     with pytest.raises(SceneError, match=r"written by another run \(fidelity\.dt_max differs\)"):
         tangent_check_scene(other, at=tmp_path / "cut")
+
+
+def test_progress_reads_a_cut_run_and_counts_the_steps_left(tmp_path, monkeypatch, capsys):
+    """``fem progress OUT`` reads the checkpoint of a run cut after 4 of its 20 equal steps: the
+    steps, the load and the iterations are the run's own, and the 16 steps left are priced at the
+    recent steps' median wall time.  A stop quantity that grows linearly is reached where the
+    line says; one that heads away is not estimated.  No checkpoint: one line, exit 2."""
+    from fem.cli import main
+    from fem.progress import _stop_target, read_progress
+
+    scene = _tube("tangent")
+    _cut_after(monkeypatch, 4)
+    try:
+        cut = run(scene, tmp_path, "cut", checkpoint=True)
+    finally:
+        stepping.INTERRUPT["signal"] = 0
+    prog = read_progress(tmp_path / "cut")
+    assert prog.steps == 4 and prog.t == pytest.approx(cut.steps[-1]["t"], abs=1e-14) == pytest.approx(0.2)
+    assert prog.newton_in_converged_steps == sum(r["newton_iterations"] for r in cut.steps)
+    assert prog.last["inner_radius_mm"] == pytest.approx(cut.steps[-1]["inner_radius_mm"], rel=1e-12)
+    assert prog.steps_left == 16 and prog.ends_at.startswith("the end of the ramp")
+    assert prog.eta_s == pytest.approx(16 * prog.recent_s_per_step)
+    assert main(["progress", str(tmp_path / "cut")]) == 0
+    assert "4 converged steps" in capsys.readouterr().out
+    steps = [{"t": t, "values": {"q": 2.0 * t}} for t in (0.1, 0.2, 0.3)]
+    assert _stop_target({"qoi": "q", "above": 1.4}, steps) == pytest.approx(0.7)
+    assert _stop_target({"qoi": "q", "below": -1.0}, steps) is None
+    assert main(["progress", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: progress:") and "\n" not in err
