@@ -26,8 +26,12 @@ Every point runs as its own ``mpirun -n NP python -m fem run`` on an overlay sce
 ``results/pareto/scenes/<family>/<point>.toml``, one at a time (the wall times are not shared
 with another run).  A point whose folder already holds a finished run of the same resolved scene
 is read, not rerun (``studies.runner.load_record``: an edit of a preset the point does not run
-does not count).  Files: ``results/pareto/<family>.json``, ``<family>.png`` (error against wall
-time, log-log, the measured front, fast / accurate / baseline marked) and ``summary.md``.
+does not count); its wall time is the one its process took when it ran, start-up included
+(``studies.runner.PROCESS_FILE``), as a fresh point's is.  Files: ``results/pareto/<family>.json``,
+``<family>.png`` (error against wall time, log-log, the measured front, fast / accurate /
+baseline marked) and ``summary.md``, which also checks each family's targets
+(``pareto_families.Target``: error, wall time, the ratio to ``baseline``, the median Newton
+iterations per step) as met, missed or not measured.
 
 Each family models only what its quantities need: the free-bending ramp stops at 185 deg, the
 block-force ramp at 100 kPa, the cuff chamber's at 120 mmHg (the hold and the release of the
@@ -52,8 +56,8 @@ from .richardson import LEVELS, extrapolate, observed_order, richardson, unextra
 from .runner import read_sidecar, run_many
 
 # the study's parts, importable from here as before
-__all__ = ["FAMILIES", "LEVELS", "Family", "OrderStudy", "analyse", "crossing", "extrapolate", "front", "jobs",
-           "main", "observed_order", "quadratic_at", "richardson", "unextrapolated"]
+__all__ = ["FAMILIES", "LEVELS", "Family", "OrderStudy", "analyse", "check_targets", "crossing", "extrapolate", "front",
+           "jobs", "main", "observed_order", "quadratic_at", "richardson", "unextrapolated"]
 
 
 
@@ -197,6 +201,25 @@ def cross_check(st: OrderStudy, rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def check_targets(fam: Family, points: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each bound of the family's targets against its point's row (``analyse``'s, with error_rel
+    and wall_vs_baseline): what, measured, goal, met (None where the point or the quantity is
+    missing, e.g. no reference to have an error against)."""
+    out = []
+    for tg in fam.targets:
+        row = next((p for p in points if p["label"] == tg.point), {})
+        for what, key, goal in (("error", "error_rel", tg.max_error_rel), ("wall s", "wall_s", tg.max_wall_s),
+                                ("x baseline", "wall_vs_baseline", tg.max_vs_baseline),
+                                ("median Newton per step", "median_newton_per_step", tg.max_median_newton)):
+            if goal is None:
+                continue
+            v = row.get(key)
+            measured = float(v) if isinstance(v, (int, float)) else None
+            out.append({"point": tg.point, "what": what, "measured": measured, "goal": goal,
+                        "met": None if measured is None else measured <= goal})
+    return out
+
+
 def analyse(family: str, fam: Family, rows: list[dict[str, Any]]) -> dict[str, Any]:
     result: dict[str, Any] = {"family": family, "case": fam.case, "key": fam.key, "levels": list(fam.levels)}
     result["reference"] = _reference(fam, rows, fam.key)
@@ -214,6 +237,7 @@ def analyse(family: str, fam: Family, rows: list[dict[str, Any]]) -> dict[str, A
     if base and base.get("wall_s"):
         for r in ladder:
             r["wall_vs_baseline"] = round(r["wall_s"] / base["wall_s"], 3)
+    result["targets"] = check_targets(fam, ladder)
     return result
 
 
@@ -253,6 +277,10 @@ def _fmt_order(p: float | None) -> str:
     return "none (differences not monotone)" if p is None else f"{p:.2f}"
 
 
+def _fmt_target(v: float, pct: bool) -> str:
+    return f"{100 * v:.2f} %" if pct else f"{v:.3g}"
+
+
 def summary_md(results: list[dict[str, Any]]) -> str:
     lines = ["# The speed-accuracy trade (make pareto)", ""]
     for res in results:
@@ -275,6 +303,15 @@ def summary_md(results: list[dict[str, Any]]) -> str:
                           f"{', '.join(f'{d:,}' for d in cc['dofs'])} DOFs): observed order "
                           f"{_fmt_order(cc['observed_order'])}, extrapolated {cc['extrapolated']:.5g}, error estimate "
                           f"{100 * cc['error_estimate_rel']:.2f} %.", ""]
+        if res.get("targets"):
+            lines += ["Targets (issue 13; the wall times are those each point's run recorded):", "",
+                      "| point | target | measured | goal | met |", "|---|---|---|---|---|"]
+            for tg in res["targets"]:
+                pct = tg["what"] == "error"
+                got = "-" if tg["measured"] is None else _fmt_target(tg["measured"], pct)
+                met = {True: "met", False: "missed", None: "not measured"}[tg["met"]]
+                lines.append(f"| {tg['point']} | {tg['what']} | {got} | <= {_fmt_target(tg['goal'], pct)} | {met} |")
+            lines.append("")
         lines += ["| point | front | DOFs | wall s | x baseline | Newton its | median/step | error % |",
                   "|---|---|---|---|---|---|---|---|"]
         for p in res["points"]:

@@ -44,6 +44,19 @@ class OrderStudy:
 
 
 @dataclass(frozen=True)
+class Target:
+    """A goal of issue 13 for one ladder point (a preset) of a family, each bound optional: the
+    error against the extrapolated reference, the wall time, the wall time against ``baseline``
+    run in the same invocation, the median Newton iterations per accepted step."""
+
+    point: str
+    max_error_rel: float | None = None
+    max_wall_s: float | None = None
+    max_vs_baseline: float | None = None
+    max_median_newton: float | None = None
+
+
+@dataclass(frozen=True)
 class Family:
     case: str
     key: str
@@ -61,6 +74,7 @@ class Family:
     # the order study again on another discretization (Q2 hexahedra): its own order and limit,
     # reported beside the order study's (two discretizations of one problem must share the limit)
     cross_checks: tuple[OrderStudy, ...] = ()
+    targets: tuple[Target, ...] = ()  # checked by the study, reported in summary.md
 
 
 # Today's solver settings of the bending scenes (before this study) and the measured better ones:
@@ -184,6 +198,16 @@ def _cuff_ladder(baseline_mm: float, big_mm: tuple[int, ...], presets: tuple[str
             *(Point(f"h{h}_q2_big", {"mesh_size_mm": float(h), **P2Q2, **CUFF_BIG_STEPS, **LOOSE}, NEW_SOLVER)
               for h in big_mm))
 
+# The targets of issue 13 (2 ranks, this machine): free bending's fast within 3 % of the converged
+# p180 in 20 s and a third of the baseline's time, accurate within 0.5 % in 2 min; the cuff
+# chamber's fast within 2 % in 15 s; a median of 4 Newton iterations per step on the bending scenes.
+NEWTON4 = 4.0
+FREE_TARGETS = (Target("fast", max_error_rel=0.03, max_wall_s=20.0, max_vs_baseline=1.0 / 3.0,
+                       max_median_newton=NEWTON4),
+                Target("accurate", max_error_rel=0.005, max_wall_s=120.0, max_median_newton=NEWTON4))
+BLOCK_TARGETS = (Target("fast", max_median_newton=NEWTON4), Target("accurate", max_median_newton=NEWTON4))
+CUFF_TARGETS = (Target("fast", max_error_rel=0.02, max_wall_s=15.0),)
+
 FAMILIES: dict[str, Family] = {
     # The references on the graded grid, at the order observed on it (the 10 mm segment at
     # refine 1, 2, 3); the first order study (the same segment, uniform grid) and its hexahedral
@@ -192,7 +216,7 @@ FAMILIES: dict[str, Family] = {
         case="cases/bending/8-10-16_dragon_skin_10_free.toml", key="p180_kPa", qois=free_qois,
         grid=GRADED_GRID, overlay="", ladder=_bending_ladder(FREE_SOLVER),
         reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BENDING_WHY,
-        cross_checks=(SHORT, SHORT_HEX), extra_levels=(3,)),
+        cross_checks=(SHORT, SHORT_HEX), extra_levels=(3,), targets=FREE_TARGETS),
     # The free family's graded grid and order study, the same runs (the first reference, on the
     # uniform grid, is in docs/fidelity.md; the graded one gives its block force to 0.03 %)
     "bending_block": Family(
@@ -202,12 +226,13 @@ FAMILIES: dict[str, Family] = {
         ladder=tuple(p for p in _bending_ladder(NEW_SOLVER)
                      if p.label in ("baseline", "accurate_before", "fast", "accurate", "h4_q2", "h2_q2",
                                     "h4r2_axial8_q2", "graded_h4_q2_axial12", "graded_h4_q2")),
-        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BLOCK_WHY, extra_levels=(3,)),
+        reference_solver=TIGHT, levels=(1, 2), order_study=SHORT_GRADED, why_levels=BLOCK_WHY, extra_levels=(3,),
+        targets=BLOCK_TARGETS),
     "cuff_chamber": Family(
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
         ladder=_cuff_ladder(4.0, (8, 6, 4), ("fast", "accurate")),
-        reference_solver={"rtol": 1e-9}),
+        reference_solver={"rtol": 1e-9}, targets=CUFF_TARGETS),
     # One inner chamber of the row (the reduced model of Model B): the cuff chamber's grid and
     # ladder, two levels at the order study's order; its scenes run the coarse preset (8 mm, the
     # cycle's 44 steps), kept as baseline.

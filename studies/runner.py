@@ -16,6 +16,8 @@ import numpy as np
 
 from fem.launch import run_fem
 
+PROCESS_FILE = "process.json"  # run_case's record of the process it ran into a result folder
+
 
 def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool = True,
              render: bool = False, checkpoint: bool = False) -> dict[str, Any]:
@@ -34,6 +36,10 @@ def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool
         rec["error"] = next((ln for ln in lines if ln.startswith("error:")), lines[-1] if lines else "?")
         return rec
     side = json.loads((out / "sidecar.json").read_text())
+    # the process's wall time (start-up and imports included, which the sidecar's total_s is not),
+    # kept beside the sidecar so that a later invocation that reads this run reports the same time
+    (out / PROCESS_FILE).write_text(json.dumps({"wall_s": rec["wall_s"], "ranks": ranks,
+                                                "sidecar_total_s": side["wall_s"]["total_s"]}, indent=1))
     rec["wall_s"] += segment_wall_s(side)
     rec.update(status=side["status"], message=side["message"], dofs=side["mesh"]["dofs"],
                newton_iterations=side["newton_iterations_total"], steps=side["steps"],
@@ -108,8 +114,14 @@ def folder_record(scene: Path, out: Path, side: dict[str, Any] | None = None) ->
     """The record (as ``run_case`` gives it) of the finished run in ``out``, from its sidecar
     and history, whatever scene made it (``side``: the sidecar, if read already)."""
     side = side or json.loads((out / "sidecar.json").read_text())
+    process = out / PROCESS_FILE
+    wall = side["wall_s"]["total_s"]
+    if process.is_file():  # the wall time run_case measured around the process, if it ran it
+        kept = json.loads(process.read_text())
+        if kept.get("sidecar_total_s") == wall:  # and the run in the folder is still that one
+            wall = kept["wall_s"]
     return {"scene": str(scene), "exit_code": 0 if side["status"] != "incomplete" else 3,
-            "wall_s": side["wall_s"]["total_s"] + segment_wall_s(side), "status": side["status"],
+            "wall_s": wall + segment_wall_s(side), "status": side["status"],
             "message": side["message"],
             "dofs": side["mesh"]["dofs"], "newton_iterations": side["newton_iterations_total"],
             "steps": side["steps"], "solve_s": side["wall_s"]["solve_s"], "ranks": side["ranks"], "resumed": True,

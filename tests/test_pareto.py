@@ -62,6 +62,20 @@ def test_history_interpolants_are_exact_on_quadratics():
     assert pareto_qois.quadratic_at(q, q ** 2, 120.0) == pytest.approx(14400.0, rel=1e-12)
 
 
+def test_targets_are_met_missed_or_not_measured():
+    """A bound is met at or below its goal; a point that did not run, or has no error (no
+    reference), is not measured, not met."""
+    fam = dataclasses.replace(pareto.FAMILIES["bending_free"], targets=(
+        pareto_families.Target("fast", max_error_rel=0.03, max_wall_s=20.0, max_vs_baseline=1 / 3),
+        pareto_families.Target("accurate", max_error_rel=0.005)))
+    rows = pareto.check_targets(fam, [{"label": "fast", "error_rel": 0.03, "wall_s": 45.1, "wall_vs_baseline": None}])
+    assert [(r["point"], r["what"], r["met"]) for r in rows] == [
+        ("fast", "error", True), ("fast", "wall s", False), ("fast", "x baseline", None), ("accurate", "error", None)]
+    free = pareto.FAMILIES["bending_free"].targets
+    assert [(t.point, t.max_error_rel, t.max_wall_s) for t in free] == [("fast", 0.03, 20.0),
+                                                                        ("accurate", 0.005, 120.0)]
+
+
 def test_front_keeps_only_points_nothing_beats():
     pts = [{"label": "a", "wall_s": 10, "error_rel": 0.1}, {"label": "b", "wall_s": 20, "error_rel": 0.01},
            {"label": "c", "wall_s": 30, "error_rel": 0.05}, {"label": "d", "wall_s": 5, "error_rel": None}]
@@ -133,7 +147,8 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
         overlay=small + pareto.FAMILIES["cuff_chamber"].overlay,
         ladder=(pareto_families.Point("loose", {**p1, "newton_rtol": 1e-5}),
                 pareto_families.Point("baseline", {**p1, "dt_initial": 0.1, "dt_max": 0.1})),
-        reference_solver={"rtol": 1e-9}, levels=(1, 2), extra_levels=(3,))
+        reference_solver={"rtol": 1e-9}, levels=(1, 2), extra_levels=(3,),
+        targets=(pareto_families.Target("loose", max_error_rel=1.0, max_median_newton=0.5),))
     monkeypatch.setattr(pareto, "FAMILIES", {"tiny": fam})
     assert pareto.main(["--out", str(tmp_path), "--np", "1", "--levels", "1", "2", "3"]) == 0
     res = json.loads((tmp_path / "tiny.json").read_text())
@@ -153,12 +168,20 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
     # P1 this coarse is pre-asymptotic (differences 0.098, 0.070 mm: no order), and the summary says so
     assert "tiny" in summary and "Reference (refine 1, 2, 3:" in summary
     assert ("GCI, safety factor 1.25" if ref["observed_order"] else "the change between the last two levels") in summary
+    # the targets: an error bound of 100 % is met, a median of half a Newton iteration per step is not
+    assert [(t["what"], t["met"]) for t in res["targets"]] == [("error", True), ("median Newton per step", False)]
+    assert res["targets"][0]["measured"] == pts["loose"]["error_rel"]
+    assert "| loose | error |" in summary and "| loose | median Newton per step |" in summary and "missed" in summary
     assert not list(tmp_path.glob("runs/tiny/*.checkpoint"))  # finished runs leave no checkpoint
     ran = []
     monkeypatch.setattr("studies.runner.run_case", lambda *a, **k: ran.append(a) or {})
     assert pareto.main(["--out", str(tmp_path), "--np", "1"]) == 0
-    again = json.loads((tmp_path / "tiny.json").read_text())["reference"]
+    res2 = json.loads((tmp_path / "tiny.json").read_text())
+    again = res2["reference"]
     assert not ran and again["levels"] == [1, 2, 3] and again["values"] == ref["values"]
+    # a point read back reports the wall time its process took when it ran (start-up included), not
+    # the sidecar's shorter in-run total: a ratio against a freshly run baseline stays fair
+    assert {p["label"]: p["wall_s"] for p in res2["points"]} == {p["label"]: p["wall_s"] for p in res["points"]}
 
 
 def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
