@@ -122,6 +122,22 @@ def finished_levels(family: str, fam: Family, out: Path) -> tuple[int, ...]:
     return tuple(sorted({*fam.levels, *done}))
 
 
+def levels_under_way(family: str, fam: Family, out: Path) -> list[dict[str, Any]]:
+    """The extra levels not finished whose run left a checkpoint (cut off, or still running):
+    how far each has got (``fem.progress``: steps, load, quantities, and the labelled estimate of
+    the rest)."""
+    from fem.checkpoint import checkpoint_folder
+    from fem.progress import read_progress
+
+    extra = dataclasses.replace(fam, levels=fam.extra_levels, ladder=(), order_study=None, cross_checks=())
+    under_way = []
+    for lv, (_, _, folder, _) in zip(fam.extra_levels, jobs(family, extra, out)):
+        if lv not in fam.levels and (checkpoint_folder(folder) / "state.npz").is_file():
+            prog = read_progress(folder)
+            under_way.append({"level": lv, "summary": prog.summary(), **dataclasses.asdict(prog)})
+    return under_way
+
+
 def row_qois(label: str, fam: Family) -> Callable[[list[dict[str, Any]]], dict[str, float | None]]:
     """The quantities a run's history is read for: an order-study or cross-check level reads its
     study's (a block family's order study is a free segment, with no block force), the
@@ -296,6 +312,9 @@ def summary_md(results: list[dict[str, Any]]) -> str:
                       f"{', '.join(f'{d:,}' for d in ref['dofs'])} DOFs): observed order {order}{source}, "
                       f"extrapolated {ref['extrapolated']:.5g}, error estimate ({how}) "
                       f"{100 * ref['error_estimate_rel']:.2f} %.", ""]
+        for uw in res.get("levels_under_way", []):
+            lines += [f"Refine {uw['level']} under way (its checkpoint; `python -m fem progress`):", "", "```",
+                      uw["summary"], "```", ""]
         for cc in res.get("cross_checks", []):
             if "extrapolated" in cc:
                 lines += [f"Cross-check {cc['name']} ({cc['fidelity']}; refine 1, 2, 3: "
@@ -352,6 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = [record(label, rec, fam, read_sidecar(folder)) for (label, _, folder, _), rec in zip(made, recs)]
         failed += [f"{family}/{r['label']}: {r['status']}" for r in rows if r["status"] not in ("completed", "stopped")]
         res = analyse(family, fam, rows)
+        res["levels_under_way"] = levels_under_way(family, fam, args.out)
         (args.out / f"{family}.json").write_text(json.dumps(res, indent=1))
         figure(res, args.out / f"{family}.png")
         print(f"wrote {args.out / (family + '.json')}, {family}.png", flush=True)

@@ -173,6 +173,7 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
     assert res["targets"][0]["measured"] == pts["loose"]["error_rel"]
     assert "| loose | error |" in summary and "| loose | median Newton per step |" in summary and "missed" in summary
     assert not list(tmp_path.glob("runs/tiny/*.checkpoint"))  # finished runs leave no checkpoint
+    assert res["levels_under_way"] == []
     ran = []
     monkeypatch.setattr("studies.runner.run_case", lambda *a, **k: ran.append(a) or {})
     assert pareto.main(["--out", str(tmp_path), "--np", "1"]) == 0
