@@ -190,6 +190,8 @@ def _reference(fam: Family, rows: list[dict[str, Any]], key: str) -> dict[str, A
     if not all(isinstance(v, float) for v in values):
         return {"values": values, "note": "a reference level did not reach the quantity"}
     out: dict[str, Any] = {"levels": list(fam.levels), "values": values, "dofs": [r["dofs"] for r in refs]}
+    if len(values) < 2:
+        return {**out, "note": "one level: nothing to extrapolate"}
     if len(values) == 3:
         return {**out, **richardson((values[0], values[1], values[2]), (fam.levels[0], fam.levels[1], fam.levels[2]))}
     st = fam.order_study

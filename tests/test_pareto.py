@@ -376,3 +376,45 @@ def test_the_cuff_families_baselines_are_the_shipped_default_and_models_a_b_borr
     assert ref["order_from"] == "cuff_periodic_h16" and ref["observed_order"] == pytest.approx(2.0, rel=1e-8)
     assert ref["extrapolated"] == pytest.approx(25.0, rel=1e-10) and ref["safety_factor"] == 3.0
 
+
+
+def test_an_extra_level_under_way_is_reported_from_its_checkpoint(tmp_path, monkeypatch):
+    """A family whose extra level was cut off (its checkpoint left in the level's folder): the
+    study reports it under way, with the steps and the load the checkpoint holds, and does not
+    count it as a level."""
+    import shutil
+
+    from fem import stepping
+    from fem.checkpoint import checkpoint_folder
+
+    from helpers import run, variant
+
+    p1 = {"mesh_size_mm": 16.0, "degree": 1, "quadrature_degree": 2, "geometry_order": 1,
+          "dt_initial": 0.25, "dt_min": 1e-3, "dt_max": 0.25}
+    fam = pareto_families.Family(
+        case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=pareto_qois.cuff_qois, grid=p1,
+        overlay='[geometry]\nchamber_width_mm = 16.0\nchamber_height_mm = 30.0\n\n'
+        + pareto.FAMILIES["cuff_chamber"].overlay, ladder=(), reference_solver={"rtol": 1e-9}, levels=(1,),
+        extra_levels=(2,))
+    monkeypatch.setattr(pareto, "FAMILIES", {"tiny": fam})
+    # a run cut after 3 of its steps leaves a checkpoint; planted where refine 2 keeps its own
+    tube = variant("tube_fiber", dt_initial=0.05, dt_max=0.05)
+    real = stepping._converged
+
+    def converged(steps, *a, **k):
+        values = real(steps, *a, **k)
+        if len(steps) == 3:
+            stepping.INTERRUPT["signal"] = 15
+        return values
+    monkeypatch.setattr(stepping, "_converged", converged)
+    try:
+        run(tube, tmp_path, "cut", checkpoint=True)
+    finally:
+        stepping.INTERRUPT["signal"] = 0
+    level2 = tmp_path / "pareto" / "runs" / "tiny" / "reference_r2"
+    shutil.copytree(checkpoint_folder(tmp_path / "cut"), checkpoint_folder(level2))
+    assert pareto.main(["--out", str(tmp_path / "pareto"), "--np", "1"]) == 0
+    res = json.loads((tmp_path / "pareto" / "tiny.json").read_text())
+    assert res["levels"] == [1] and [u["level"] for u in res["levels_under_way"]] == [2]
+    assert res["levels_under_way"][0]["steps"] == 3 and res["levels_under_way"][0]["t"] == pytest.approx(0.15)
+    assert "Refine 2 under way" in (tmp_path / "pareto" / "summary.md").read_text()
