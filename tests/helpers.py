@@ -35,3 +35,24 @@ def variant(name: str, edit=None, **fidelity: Any) -> Scene:
         fids = {**scene.fidelities, key: dataclasses.replace(scene.fidelities[key], **fidelity)}
         scene = dataclasses.replace(scene, fidelities=fids)
     return scene
+
+
+def cut_run(scene: Scene, tmp_path: Path, monkeypatch: Any, n: int, name: str = "cut", **kw: Any):
+    """Run ``scene`` with ``--checkpoint``, asked to stop after its n-th converged step as a
+    scheduler's SIGTERM would (the run's own signal flag), into tmp_path/name; the stop is undone
+    afterwards."""
+    from fem import stepping
+
+    real = stepping._converged
+
+    def converged(steps, *a, **k):
+        values = real(steps, *a, **k)
+        if len(steps) == n:
+            stepping.INTERRUPT["signal"] = 15
+        return values
+    monkeypatch.setattr(stepping, "_converged", converged)
+    try:
+        return run(scene, tmp_path, name, checkpoint=True, **kw)
+    finally:
+        stepping.INTERRUPT["signal"] = 0
+        monkeypatch.setattr(stepping, "_converged", real)

@@ -9,12 +9,11 @@ import subprocess
 
 import pytest
 
-from fem import stepping
 from fem.checkpoint import checkpoint_folder
 from fem.errors import SceneError
 from fem.launch import fem_command, fem_env
 
-from helpers import ROOT, run, variant
+from helpers import ROOT, cut_run, run, variant
 
 
 def _tube(predictor: str):
@@ -22,18 +21,6 @@ def _tube(predictor: str):
     def edit(d):
         d["solver"] = {**d.get("solver", {}), "predictor": predictor}
     return variant("tube_fiber", edit, dt_initial=0.05, dt_max=0.05)
-
-
-def _cut_after(monkeypatch, n: int) -> None:
-    """Ask the path to stop after its n-th converged step, as a scheduler's SIGTERM would."""
-    real = stepping._converged
-
-    def converged(steps, *a, **k):
-        values = real(steps, *a, **k)
-        if len(steps) == n:
-            stepping.INTERRUPT["signal"] = 15
-        return values
-    monkeypatch.setattr(stepping, "_converged", converged)
 
 
 @pytest.mark.parametrize("predictor", ["tangent", "quadratic"])
@@ -45,12 +32,7 @@ def test_a_resumed_path_ends_on_the_uninterrupted_one(predictor, tmp_path, monke
     with the DOFs mismatched, is off by the whole deformation."""
     scene = _tube(predictor)
     whole = run(scene, tmp_path, "whole")
-    _cut_after(monkeypatch, 7)
-    try:
-        cut = run(scene, tmp_path, "cut", checkpoint=True)
-    finally:
-        stepping.INTERRUPT["signal"] = 0
-    monkeypatch.undo()
+    cut = cut_run(scene, tmp_path, monkeypatch, 7)
     assert cut.status == "incomplete" and len(cut.steps) == 7
     assert (checkpoint_folder(tmp_path / "cut") / "state.npz").is_file()
     resumed = run(scene, tmp_path, "cut", checkpoint=True)
@@ -69,12 +51,7 @@ def test_a_resumed_path_ends_on_the_uninterrupted_one(predictor, tmp_path, monke
 
 def test_a_checkpoint_of_another_run_is_refused(tmp_path, monkeypatch):
     """A checkpoint written by another scene or fidelity is not resumed: one line naming the key."""
-    _cut_after(monkeypatch, 3)
-    try:
-        run(_tube("tangent"), tmp_path, "cut", checkpoint=True)
-    finally:
-        stepping.INTERRUPT["signal"] = 0
-    monkeypatch.undo()
+    cut_run(_tube("tangent"), tmp_path, monkeypatch, 3)
     other = variant("tube_fiber", dt_initial=0.05, dt_max=0.1)
     with pytest.raises(SceneError, match=r"--checkpoint: .*written by another run \(fidelity\.dt_max differs\)"):
         run(other, tmp_path, "cut", checkpoint=True)
@@ -128,11 +105,7 @@ def test_a_path_checkpointed_on_one_rank_resumes_on_two(tmp_path):
 def test_a_signal_during_the_last_step_leaves_no_checkpoint(tmp_path, monkeypatch):
     """The path ended on the step the signal came in: the result is complete and a checkpoint kept
     beside it would resume past the path's end (past a stop criterion it no longer checks)."""
-    _cut_after(monkeypatch, 20)
-    try:
-        done = run(_tube("tangent"), tmp_path, "cut", checkpoint=True)
-    finally:
-        stepping.INTERRUPT["signal"] = 0
+    done = cut_run(_tube("tangent"), tmp_path, monkeypatch, 20)
     assert done.status == "completed" and len(done.steps) == 20
     assert not checkpoint_folder(tmp_path / "cut").exists()
 
@@ -145,11 +118,7 @@ def test_the_tangent_is_checked_at_a_checkpointed_state(tmp_path, monkeypatch):
     from fem.diagnostics import tangent_check_scene
 
     scene = _tube("tangent")
-    _cut_after(monkeypatch, 4)
-    try:
-        cut = run(scene, tmp_path, "cut", checkpoint=True)
-    finally:
-        stepping.INTERRUPT["signal"] = 0
+    cut = cut_run(scene, tmp_path, monkeypatch, 4)
     check = tangent_check_scene(scene, at=tmp_path / "cut", steps=(1e-4, 1e-6))
     last = cut.steps[-1]
     assert check.t == pytest.approx(last["t"], abs=1e-14)
@@ -172,11 +141,7 @@ def test_progress_reads_a_cut_run_and_counts_the_steps_left(tmp_path, monkeypatc
     from fem.progress import _stop_target, read_progress
 
     scene = _tube("tangent")
-    _cut_after(monkeypatch, 4)
-    try:
-        cut = run(scene, tmp_path, "cut", checkpoint=True)
-    finally:
-        stepping.INTERRUPT["signal"] = 0
+    cut = cut_run(scene, tmp_path, monkeypatch, 4)
     prog = read_progress(tmp_path / "cut")
     assert prog.steps == 4 and prog.t == pytest.approx(cut.steps[-1]["t"], abs=1e-14) == pytest.approx(0.2)
     assert prog.newton_in_converged_steps == sum(r["newton_iterations"] for r in cut.steps)

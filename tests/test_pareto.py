@@ -384,10 +384,9 @@ def test_an_extra_level_under_way_is_reported_from_its_checkpoint(tmp_path, monk
     count it as a level."""
     import shutil
 
-    from fem import stepping
     from fem.checkpoint import checkpoint_folder
 
-    from helpers import run, variant
+    from helpers import cut_run, variant
 
     p1 = {"mesh_size_mm": 16.0, "degree": 1, "quadrature_degree": 2, "geometry_order": 1,
           "dt_initial": 0.25, "dt_min": 1e-3, "dt_max": 0.25}
@@ -398,19 +397,7 @@ def test_an_extra_level_under_way_is_reported_from_its_checkpoint(tmp_path, monk
         extra_levels=(2,))
     monkeypatch.setattr(pareto, "FAMILIES", {"tiny": fam})
     # a run cut after 3 of its steps leaves a checkpoint; planted where refine 2 keeps its own
-    tube = variant("tube_fiber", dt_initial=0.05, dt_max=0.05)
-    real = stepping._converged
-
-    def converged(steps, *a, **k):
-        values = real(steps, *a, **k)
-        if len(steps) == 3:
-            stepping.INTERRUPT["signal"] = 15
-        return values
-    monkeypatch.setattr(stepping, "_converged", converged)
-    try:
-        run(tube, tmp_path, "cut", checkpoint=True)
-    finally:
-        stepping.INTERRUPT["signal"] = 0
+    cut_run(variant("tube_fiber", dt_initial=0.05, dt_max=0.05), tmp_path, monkeypatch, 3)
     level2 = tmp_path / "pareto" / "runs" / "tiny" / "reference_r2"
     shutil.copytree(checkpoint_folder(tmp_path / "cut"), checkpoint_folder(level2))
     assert pareto.main(["--out", str(tmp_path / "pareto"), "--np", "1"]) == 0
