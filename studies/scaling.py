@@ -345,7 +345,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="two small tube sizes only (the pipeline's test)")
     ap.add_argument("--showcase", nargs="?", const="tube", choices=sorted(SHOWCASES),
                     help=f"only a showcase run: the tube at {SHOWCASE_MESH_MM} mm with GAMG (about 80 min; the "
-                         f"default), or the cuff chamber at {CUFF_SHOWCASE_MESH_MM} mm with BDDC to 120 mmHg")
+                         f"default), the cuff chamber at {CUFF_SHOWCASE_MESH_MM} mm with BDDC to 120 mmHg, or the "
+                         "same at 0.6 mm (cuff_large, some 5 h); each checkpoints and resumes when run again")
     ap.add_argument("--project-only", action="store_true",
                     help="only the projection again, from the records in --out (after make scaling-large)")
     args = ap.parse_args(argv)

@@ -5,6 +5,12 @@ final load, measured (the scale-out record's showcase), with its record in ``res
   ``showcase.json``.
 - ``cuff``: one cuff chamber at 1.2 mm in plane (226,053 P2 DOFs) with BDDC, the cycle's inflation to
   its 120 mmHg peak; ``showcase_cuff.json``.
+- ``cuff_large``: the same at 0.6 mm (868,941 P2 DOFs; BDDC took 15.5 GiB for one tangent on 2 ranks),
+  some 5 h on 2 ranks by the BDDC time fit (N^1.38 from the 1.2 mm run's 48 min), more than a
+  session: ``showcase_cuff_large.json``.
+
+Every showcase runs with ``--checkpoint``: one cut off (a signal, a lost session) resumes from its
+last converged step when the same command is given again.
 
 Each is an overlay of a shipped scene (``showcase_scene``: the solver, the fast preset's mesh size,
 the end), run by ``python -m fem run`` as a user would; the record holds the sidecar's figures.
@@ -21,10 +27,12 @@ SHOWCASE_MESH_MM = 0.21  # the tube at 1,039,089 P2 DOFs: the largest run of the
 # The thin-layer showcase: one cuff chamber at 1.2 mm in plane (226,053 P2 DOFs; the cuff paper
 # meshed at 1 mm), BDDC on one subdomain per rank, the cycle's inflation to its 120 mmHg peak.
 CUFF_SHOWCASE_MESH_MM = 1.2
+CUFF_LARGE_MESH_MM = 0.6  # 868,941 P2 DOFs, the largest cuff chamber probed (results/scaling/probes)
+CUFF_STOP = '[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n'
 SHOWCASES = {
     "tube": ("tube_gamg_showcase", "cases/tube_neohooke.toml", "gamg", SHOWCASE_MESH_MM, ""),
-    "cuff": ("cuff_bddc_showcase", "cases/cuff/base_cycle.toml", "bddc", CUFF_SHOWCASE_MESH_MM,
-             '[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n'),
+    "cuff": ("cuff_bddc_showcase", "cases/cuff/base_cycle.toml", "bddc", CUFF_SHOWCASE_MESH_MM, CUFF_STOP),
+    "cuff_large": ("cuff_bddc_showcase_large", "cases/cuff/base_cycle.toml", "bddc", CUFF_LARGE_MESH_MM, CUFF_STOP),
 }
 
 
@@ -45,7 +53,7 @@ def showcase(out: Path, ranks: int, which: str = "tube") -> dict:
     scene = showcase_scene(out, which)
     stem = "showcase" if which == "tube" else f"showcase_{which}"  # the tube's keeps its earlier name
     run = out / stem
-    proc = run_fem("run", str(scene), "--out", str(run), "--no-render", ranks=ranks)
+    proc = run_fem("run", str(scene), "--out", str(run), "--no-render", "--checkpoint", ranks=ranks)
     if proc.returncode != 0:
         return {"error": (proc.stderr.strip().splitlines() or ["?"])[-1]}
     rec = showcase_record(run)

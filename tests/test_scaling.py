@@ -327,9 +327,10 @@ def test_showcase_overlays_change_only_the_solver_the_mesh_and_the_end(tmp_path,
     from studies.showcase import showcase_scene
 
     monkeypatch.chdir(ROOT)  # the overlays extend the shipped scenes by their repository paths
-    tube, cuff = (load_scene(showcase_scene(tmp_path, w)) for w in ("tube", "cuff"))
+    tube, cuff, large = (load_scene(showcase_scene(tmp_path, w)) for w in ("tube", "cuff", "cuff_large"))
     base = load_scene(ROOT / "cases" / "cuff" / "base_cycle.toml")
     assert tube.solver.linear == "gamg" and tube.fidelity(None).mesh_size_mm == 0.21
     assert cuff.solver.linear == "bddc" and cuff.fidelity(None).mesh_size_mm == 1.2
     assert cuff.pressures == base.pressures and cuff.materials == base.materials and cuff.bcs == base.bcs
     assert [(s.qoi, s.above) for s in cuff.stop] == [("pressure_mmHg", 119.999)]
+    assert large.solver.linear == "bddc" and large.fidelity(None).mesh_size_mm == 0.6 and large.stop == cuff.stop
