@@ -370,7 +370,10 @@ def main(argv: list[str] | None = None) -> int:
         # the reference levels checkpoint every step: one cut off (a signal, a lost session) resumes
         recs = run_many([(scene, folder, fid) for _, scene, folder, fid in made], workers=1, ranks=args.np,
                         fields=False, checkpoint=lambda folder: folder.name.startswith("reference_"))
-        rows = [record(label, rec, fam, read_sidecar(folder)) for (label, _, folder, _), rec in zip(made, recs)]
+        # each row with the sidecar of the run it reports (a ramp that ended short beside a complete
+        # result of an earlier scene is in <folder>.incomplete: studies.runner.written_folder)
+        rows = [record(label, rec, fam, read_sidecar(Path(rec.get("folder", folder))))
+                for (label, _, folder, _), rec in zip(made, recs)]
         failed += [f"{family}/{r['label']}: {r['status']}" for r in rows if r["status"] not in ("completed", "stopped")]
         res = analyse(family, fam, rows)
         res["levels_under_way"] = levels_under_way(family, fam, args.out)

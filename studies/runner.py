@@ -35,18 +35,35 @@ def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool
         lines = proc.stderr.strip().splitlines()
         rec["error"] = next((ln for ln in lines if ln.startswith("error:")), lines[-1] if lines else "?")
         return rec
-    side = json.loads((out / "sidecar.json").read_text())
+    folder = written_folder(out, proc.returncode)
+    side = json.loads((folder / "sidecar.json").read_text())
     # the process's wall time (start-up and imports included, which the sidecar's total_s is not),
     # kept beside the sidecar so that a later invocation that reads this run reports the same time
-    (out / PROCESS_FILE).write_text(json.dumps({"wall_s": rec["wall_s"], "ranks": ranks,
-                                                "sidecar_total_s": side["wall_s"]["total_s"]}, indent=1))
+    (folder / PROCESS_FILE).write_text(json.dumps({"wall_s": rec["wall_s"], "ranks": ranks,
+                                                   "sidecar_total_s": side["wall_s"]["total_s"]}, indent=1))
+    rec["folder"] = str(folder)
     rec["wall_s"] += segment_wall_s(side)
     rec.update(status=side["status"], message=side["message"], dofs=side["mesh"]["dofs"],
                newton_iterations=side["newton_iterations_total"], steps=side["steps"],
                solve_s=side["wall_s"]["solve_s"], ranks=side["ranks"],
                git_commit=side.get("project", {}).get("git_commit", "?"))
-    rec["history"] = json.loads((out / "history.json").read_text())["steps"]
+    rec["history"] = json.loads((folder / "history.json").read_text())["steps"]
     return rec
+
+
+def written_folder(out: Path, exit_code: int) -> Path:
+    """Where ``fem run --out out`` put the run it just made: ``out``, except a ramp that ended
+    short (exit 3) beside a complete result, which goes to ``<out>.incomplete`` and leaves the
+    complete one in ``out`` (``fem.output.ResultFolder.commit``)."""
+    incomplete = out.with_name(out.name + ".incomplete")
+    if exit_code == 3 and (incomplete / "sidecar.json").is_file():
+        try:
+            status = json.loads((out / "sidecar.json").read_text()).get("status")
+        except (OSError, ValueError, AttributeError):
+            status = None
+        if status in ("completed", "stopped"):
+            return incomplete
+    return out
 
 
 def segment_wall_s(side: dict[str, Any]) -> float:
@@ -125,7 +142,7 @@ def folder_record(scene: Path, out: Path, side: dict[str, Any] | None = None) ->
             "message": side["message"],
             "dofs": side["mesh"]["dofs"], "newton_iterations": side["newton_iterations_total"],
             "steps": side["steps"], "solve_s": side["wall_s"]["solve_s"], "ranks": side["ranks"], "resumed": True,
-            "git_commit": side.get("project", {}).get("git_commit", "?"),
+            "git_commit": side.get("project", {}).get("git_commit", "?"), "folder": str(out),
             "history": json.loads((out / "history.json").read_text())["steps"]}
 
 
