@@ -131,7 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                  (CASES / f"{case}.toml", args.out / "runs" / "bending_presets" / f"{name}_shipped", "fast")]
         labels += [(case, "baseline"), (case, "shipped")]
     recs = run_many(jobs, workers=1, ranks=args.np, fields=False)
-    rows = [row(case, label, rec, read_sidecar(job[1])) for (case, label), rec, job in zip(labels, recs, jobs)]
+    # the sidecar of the run each record reports (studies.runner.written_folder)
+    rows = [row(case, label, rec, read_sidecar(Path(rec.get("folder", job[1]))))
+            for (case, label), rec, job in zip(labels, recs, jobs)]
     lines = compare(rows)
     (args.out / "bending_presets.json").write_text(json.dumps({"ranks": args.np, "cases": lines}, indent=1) + "\n")
     md = table(lines, args.np)

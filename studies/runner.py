@@ -74,8 +74,9 @@ def segment_wall_s(side: dict[str, Any]) -> float:
 
 
 def result_dir(out: Path) -> Path:
-    """Where a run into ``out`` keeps its result: ``out``, or ``<out>.incomplete`` for a run that
-    ended short beside an earlier complete one (``out`` if neither holds a sidecar)."""
+    """The result kept for ``out``: ``out`` if it holds one, else ``<out>.incomplete`` (``out`` if
+    neither does).  Where a given run went is its record's ``folder`` (``written_folder``): a short
+    run beside a complete result of an earlier scene is in ``<out>.incomplete``."""
     return next((f for f in (out, out.with_name(out.name + ".incomplete")) if (f / "sidecar.json").exists()), out)
 
 
@@ -101,18 +102,22 @@ def load_record(scene: Path, out: Path, fidelity: str | None = None) -> dict[str
 
     if (checkpoint_folder(out) / "state.npz").is_file():
         return None
-    out = result_dir(out)
     try:
-        side = json.loads((out / "sidecar.json").read_text())
         data = json.loads(json.dumps(load_scene_data(Path(scene))[0]))
     except (OSError, ValueError, SceneError):
         return None
-    used = (side.get("fidelity") or {}).get("name")  # None: a sidecar from before it was recorded
-    if fidelity is not None and used is not None and used != fidelity:
-        return None
-    if run_inputs(side.get("scene_data"), used, fidelity) != run_inputs(data, used, fidelity):
-        return None
-    return folder_record(scene, out, side)
+    # out, and beside it the short run of a scene edited since out's complete one was made
+    for folder in (out, out.with_name(out.name + ".incomplete")):
+        try:
+            side = json.loads((folder / "sidecar.json").read_text())
+        except (OSError, ValueError):
+            continue
+        used = (side.get("fidelity") or {}).get("name")  # None: a sidecar from before it was recorded
+        if fidelity is not None and used is not None and used != fidelity:
+            continue
+        if run_inputs(side.get("scene_data"), used, fidelity) == run_inputs(data, used, fidelity):
+            return folder_record(scene, folder, side)
+    return None
 
 
 def run_inputs(data: Any, used: str | None, requested: str | None) -> Any:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from studies.runner import folder_record, run_case, written_folder
+from studies.runner import folder_record, load_record, run_case, written_folder
 
 from conftest import ROOT
 
@@ -25,6 +25,10 @@ def test_a_ramp_that_ends_short_beside_a_complete_result_is_reported_as_itself(t
     assert bad["folder"] == str(tmp_path / "out.incomplete") == str(written_folder(tmp_path / "out", 3))
     assert len(bad["history"]) < len(good["history"])
     assert json.loads((tmp_path / "out" / "sidecar.json").read_text())["status"] == "completed"  # kept
+    # a later study reads each scene's own run back, whichever folder holds it
+    assert load_record(base, tmp_path / "out", "fast")["folder"] == good["folder"]
+    again = load_record(bad_scene, tmp_path / "out", "fast")
+    assert again["folder"] == bad["folder"] and again["status"] == "incomplete"
     # each folder keeps the wall time of its own process
     for rec in (good, bad):
         kept = json.loads((tmp_path / rec["folder"] / "process.json").read_text())
