@@ -149,8 +149,8 @@ BENDING_GRID = {"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS}
 GRADED_ZONES = {"root_zone_mm": 1.0, "tip_zone_mm": 1.0, "zone_size_factor": 1.0 / 6.0, "axial_size_factor": 2.0}
 GRADED_GRID = {"mesh_size_mm": 6.0, **P2Q4, **REFERENCE_STEPS, "mesh": GRADED_ZONES}
 BENDING_WHY = ("refine = 3 of the graded grid (240,933 DOFs) takes about 40 s per Newton iteration on 2 ranks "
-               "(measured on its first steps), and its first step needed steps of 0.005 instead of 0.01: the path "
-               "to 185 deg is some 5-8 h, more than a session of this machine.  It is this family's extra level "
+               "and its first step needed steps of 0.005 instead of 0.01: its path to 185 deg took 61 steps, 500 "
+               "Newton iterations and 6.17 h, over four processes.  It is this family's extra level "
                "(--levels 1 2 3, resumable from its checkpoint), read wherever it has finished.  Until then the 10 "
                "mm segment on the same grid observes the order at refine 1, 2, 3; GAMG does not converge on the "
                "actuator (results/scaling)")
