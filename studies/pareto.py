@@ -111,13 +111,18 @@ def jobs(family: str, fam: Family, out: Path) -> list[tuple[str, Path, Path, str
     return made
 
 
+def extra_level_jobs(family: str, fam: Family, out: Path) -> list[tuple[int, Path, Path, str]]:
+    """(level, scene file, run folder, fidelity) of each of the family's ``extra_levels``."""
+    extra = dataclasses.replace(fam, levels=fam.extra_levels, ladder=(), order_study=None, cross_checks=())
+    return [(lv, scene, folder, fid) for lv, (_, scene, folder, fid) in zip(fam.extra_levels, jobs(family, extra, out))]
+
+
 def finished_levels(family: str, fam: Family, out: Path) -> tuple[int, ...]:
     """The family's levels and those of its ``extra_levels`` whose run folder holds a finished run
     of the very scene (``studies.runner.load_record``)."""
     from .runner import load_record
 
-    extra = dataclasses.replace(fam, levels=fam.extra_levels, ladder=(), order_study=None, cross_checks=())
-    done = [lv for lv, (_, scene, folder, fid) in zip(fam.extra_levels, jobs(family, extra, out))
+    done = [lv for lv, scene, folder, fid in extra_level_jobs(family, fam, out)
             if (rec := load_record(scene, folder, fid)) and rec.get("status") in ("completed", "stopped")]
     return tuple(sorted({*fam.levels, *done}))
 
@@ -129,9 +134,8 @@ def levels_under_way(family: str, fam: Family, out: Path) -> list[dict[str, Any]
     from fem.checkpoint import checkpoint_folder
     from fem.progress import read_progress
 
-    extra = dataclasses.replace(fam, levels=fam.extra_levels, ladder=(), order_study=None, cross_checks=())
     under_way = []
-    for lv, (_, _, folder, _) in zip(fam.extra_levels, jobs(family, extra, out)):
+    for lv, _, folder, _ in extra_level_jobs(family, fam, out):
         if lv not in fam.levels and (checkpoint_folder(folder) / "state.npz").is_file():
             prog = read_progress(folder)
             under_way.append({"level": lv, "summary": prog.summary(), **dataclasses.asdict(prog)})
