@@ -32,9 +32,15 @@ SEED_MM = 0.05  # the seeded mode's largest nodal shift: L / 1200 of the 60 mm b
 SPAN_MM = 24.0  # 1.5 x the 16 mm width
 
 
-def _sidecar(out: Path, scene: str) -> tuple[Path, dict[str, Any]]:
+def _folder(out: Path, rec: dict[str, Any]) -> Path:
+    """The folder a run's record names (``studies.runner.written_folder``); a record of an older
+    summary without one: the result kept for its scene."""
+    return Path(rec["folder"]) if rec.get("folder") else result_dir(out / "runs" / Path(rec["scene"]).stem)
+
+
+def _sidecar(out: Path, rec: dict[str, Any]) -> tuple[Path, dict[str, Any]]:
     """A run's result folder and its sidecar ({} if the run left none)."""
-    folder = result_dir(out / "runs" / Path(scene).stem)
+    folder = _folder(out, rec)
     f = folder / "sidecar.json"
     return folder, json.loads(f.read_text()) if f.exists() else {}
 
@@ -44,8 +50,9 @@ def summarize(sweep: dict[str, Any], out: Path) -> list[dict[str, Any]]:
     rows = []
     for d in sweep["designs"]:
         run = d["runs"]["block"]
-        st = _sidecar(out, run["scene"])[1].get("stability") or {}
-        rows.append({"configuration": d["base"], "scene": run["scene"],
+        folder, side = _sidecar(out, run)
+        st = side.get("stability") or {}
+        rows.append({"configuration": d["base"], "scene": run["scene"], "folder": str(folder),
                      "buckling_pressure_kPa": d.get("p_bifurcation_kPa"),
                      "block_force_at_buckling_N": d.get("F_bifurcation_N"),
                      "tip_angle_at_buckling_deg": d.get("angle_bifurcation_deg"),
@@ -69,7 +76,7 @@ def seeded_scene(case: Path, mode: Path, folder: Path, label: str) -> Path:
 def full_row(rec: dict[str, Any], out: Path) -> dict[str, Any]:
     """What a seeded full-model run says: the span criterion's pressure and force, its end."""
     h = rec.get("history", [])
-    folder, side = _sidecar(out, rec["scene"])
+    folder, side = _sidecar(out, rec)
     return {"buckling_pressure_kPa": value_at(h, "span_z_mm", SPAN_MM, "pressure_kPa") if h else None,
             "block_force_at_buckling_N": value_at(h, "span_z_mm", SPAN_MM, "block_force_N") if h else None,
             "block_force_max_N": max((r["block_force_N"] for r in h), default=None),
@@ -89,7 +96,7 @@ def run_full(spec: Any, rows: list[dict[str, Any]], out: Path, workers: int, onl
         modes = [c["mode_file"] for c in r["antisymmetric_critical_points"] if c.get("mode_file")]
         if not modes or (only and r["configuration"] not in only):
             continue
-        half_run = result_dir(out / "runs" / Path(r["scene"]).stem)
+        half_run = Path(r["folder"])
         mode = (half_run / modes[0]).with_suffix(".npz")
         scene = seeded_scene(spec.bases[r["configuration"]]["block"], mode, out / "full" / "scenes",
                              r["configuration"])

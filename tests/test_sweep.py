@@ -179,8 +179,18 @@ def test_buckling_summary_reads_the_sweep_and_the_run_folders(tmp_path):
          "F_max_N": 0.7, "p_end_kPa": 45.0, "runs": {"block": {**run, "scene": "scenes/a.toml"}}},
         {"base": "B", "p_bifurcation_kPa": None, "F_bifurcation_N": None, "angle_bifurcation_deg": None,
          "F_max_N": 5.6, "p_end_kPa": 257.0,
-         "runs": {"block": {**run, "status": "completed", "scene": "scenes/b.toml"}}}]}
-    a, b = summarize(sweep, tmp_path)
+         "runs": {"block": {**run, "status": "completed", "scene": "scenes/b.toml"}}},
+        {"base": "C", "p_bifurcation_kPa": None, "F_bifurcation_N": None, "angle_bifurcation_deg": None,
+         "F_max_N": 1.0, "p_end_kPa": 9.0,
+         "runs": {"block": {**run, "scene": "scenes/c.toml", "folder": str(tmp_path / "runs" / "c.incomplete")}}}]}
+    # C: its run ended short beside a complete result of an earlier scene; the record names its folder
+    for name, t in (("c", 0.9), ("c.incomplete", 0.2)):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        (tmp_path / "runs" / name / "sidecar.json").write_text(json.dumps(
+            {"stability": {"critical_points": [{"t": t, "kind": "limit"}]}}))
+    a, b, c = summarize(sweep, tmp_path)
+    assert c["symmetric_critical_points"] == [{"t": 0.2, "kind": "limit"}]
+    assert c["folder"] == str(tmp_path / "runs" / "c.incomplete")
     assert a["buckling_pressure_kPa"] == 42.4 and a["symmetric_critical_points"] == [{"t": 0.5, "kind": "limit"}]
     assert a["antisymmetric_critical_points"] == [{"t": 0.4, "kind": "bifurcation"}]
     assert b["buckling_pressure_kPa"] is None and b["antisymmetric_critical_points"] == []
