@@ -76,11 +76,16 @@ class Progress:
         return "\n".join(lines)
 
 
+def _stop_side(stop: dict[str, Any]) -> tuple[str, Any]:
+    """A stop's side and threshold: ("above", level) or ("below", level)."""
+    return ("above", stop["above"]) if "above" in stop else ("below", stop.get("below"))
+
+
 def _stop_target(stop: dict[str, Any], steps: list[dict[str, Any]]) -> float | None:
     """The load t at which the straight line through the last steps' quantity reaches the stop's
     threshold, if the quantity is recorded and heads there."""
     name = stop.get("qoi")
-    key, level = ("above", stop["above"]) if "above" in stop else ("below", stop.get("below"))
+    key, level = _stop_side(stop)
     pts = [(s["t"], s["values"][name]) for s in steps[-TREND:] if name in s.get("values", {})]
     if level is None or len(pts) < 2:
         return None
@@ -129,11 +134,11 @@ def read_progress(out: Path) -> Progress:
     targets = [(scene.t_end, f"the end of the ramp (t={scene.t_end:g})")]
     for stop in ident["scene_data"].get("stop", []):
         t_hit = _stop_target(stop, steps)
-        which = "above" if "above" in stop else "below"
+        which, level = _stop_side(stop)
         if t_hit is not None:
-            targets.append((t_hit, f"the stop {stop['qoi']} {which} {stop[which]:g}"))
+            targets.append((t_hit, f"the stop {stop['qoi']} {which} {level:g}"))
         else:
-            prog.notes.append(f"the stop {stop['qoi']} {which} {stop.get(which)}: no trend toward it in the last "
+            prog.notes.append(f"the stop {stop['qoi']} {which} {level}: no trend toward it in the last "
                               f"{TREND} steps, not estimated")
     t_target, prog.ends_at = min(targets)
     prog.t_target = min(max(t_target, prog.t), scene.t_end)
