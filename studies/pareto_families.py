@@ -136,6 +136,10 @@ def _bending_ladder(solver: dict[str, Any]) -> tuple[Point, ...]:
         Point("graded_h4_q2_axial12", {**h4, **P2Q2, **LOOSE, "mesh": {**ZONES1, "axial_size_factor": 3.0}},
               solver),
         Point("graded_h4_q2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES1}, solver),
+        # fewer elements along the middle than fast (about 15.5 mm), the same zones: a cheaper fast
+        # once the three-level reference left fast's error (+1.5 %) room under its 3 % target
+        Point("graded_h4_q2_axial16", {**h4, **P2Q2, **LOOSE, "mesh": {**ZONES1, "axial_size_factor": 4.0}},
+              solver),
         Point("graded_h4_q2_zone2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES2}, solver),
         Point("graded_h2_q2", {"mesh_size_mm": 2.0, **P2Q2, **BENDING_STEPS, **LOOSE, "mesh": ZONES2}, solver),
     )
