@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from .launch import run_fem
+from .launch import failure_line, run_fem
 
 SCENES = ["tube_neohooke", "tube_yeoh", "tube_fiber", "sphere_neohooke"]
 # The stability monitor's cost: each scene with [solver] stability_eigenvalues = 0 (the baseline,
@@ -31,7 +31,7 @@ def run_one(scene: str, fidelity: str, ranks: int, out: Path) -> dict:
                    "--no-fields", "--quiet", ranks=ranks)
     if proc.returncode != 0:
         return {"scene": scene, "fidelity": fidelity, "ranks": ranks, "status": "failed",
-                "message": (proc.stderr.strip().splitlines() or ["?"])[-1]}
+                "message": failure_line(proc.stderr)}
     side = json.loads((out / "sidecar.json").read_text())
     return {
         "scene": scene, "fidelity": fidelity, "ranks": ranks, "status": side["status"],
@@ -59,7 +59,7 @@ def stability_cost(out: Path) -> list[dict]:
             run = out / "runs" / f"{scene}-eig{n}"
             proc = run_fem("run", str(variant), "--out", str(run), "--no-render", "--no-fields", "--quiet")
             if proc.returncode not in (0, 3):
-                rec[f"eig{n}"] = {"status": "failed", "message": (proc.stderr.strip().splitlines() or ["?"])[-1]}
+                rec[f"eig{n}"] = {"status": "failed", "message": failure_line(proc.stderr)}
                 continue
             side = json.loads((run / "sidecar.json").read_text())
             rec[f"eig{n}"] = {"status": side["status"], "steps": side["steps"], "dofs": side["mesh"]["dofs"],

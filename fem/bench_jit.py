@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .launch import ROOT, run_fem
+from .launch import ROOT, failure_line, run_fem
 
 BASELINE = ("-O2", "-g0")  # dolfinx 0.5's default cffi_extra_compile_args
 KERNEL_SCENES = ("bending/8-10-16_dragon_skin_10_free", "cuff/chamber_a10", "tube_yeoh")
@@ -113,7 +113,7 @@ def run_pair(np_: int, out: Path) -> dict[str, Any]:
                        "--no-render", "--no-fields", "--quiet", ranks=np_,
                        env={"SPA_JIT_COMPILE_ARGS": " ".join(flags)})
         if proc.returncode not in (0, 3):
-            rec[name] = {"status": "failed", "message": (proc.stderr.strip().splitlines() or ["?"])[-1]}
+            rec[name] = {"status": "failed", "message": failure_line(proc.stderr)}
             continue
         side = json.loads((folder / "sidecar.json").read_text())
         steps = json.loads((folder / "history.json").read_text())["steps"]

@@ -8,6 +8,7 @@ the study runner, the benchmark and the tests all launch runs through it.  Impor
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -46,3 +47,25 @@ def run_fem(*args: str, ranks: int = 1, cwd: Path | None = None, timeout: float 
     ``env`` adds variables (mpirun hands a local launch's environment to its ranks)."""
     return subprocess.run(fem_command(*args, ranks=ranks, module=module), cwd=cwd, capture_output=True, text=True,
                           env={**fem_env(), **(env or {})}, timeout=timeout)
+
+
+# mpirun's account of a rank that a signal ended (OpenMPI 4.1): "mpirun noticed that process rank
+# 0 with PID 0 on node vm exited on signal 9 (Killed)."
+_SIGNALLED = re.compile(r"process rank (\d+) with PID \d+ on node \S+ exited on signal (\d+) \((\w+)\)")
+
+
+def failure_line(stderr: str) -> str:
+    """The one line that says why a launched run failed: its own ``error:`` line; else, for a rank
+    a signal ended (no Python error to print), which rank and signal; else its last line that is
+    not one of mpirun's separators."""
+    lines = [ln.strip() for ln in stderr.strip().splitlines()]
+    own = next((ln for ln in lines if ln.startswith("error:")), None)
+    if own is not None:
+        return own
+    for ln in lines:
+        if m := _SIGNALLED.search(ln):
+            rank, num, name = m.groups()
+            oom = " (SIGKILL: the kernel's out-of-memory killer sends it when the ranks exhaust memory)" \
+                if num == "9" else ""
+            return f"error: rank {rank} was killed by signal {num} ({name}){oom}"
+    return next((ln for ln in reversed(lines) if ln and set(ln) != {"-"}), "?")

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from fem.launch import run_fem
+from fem.launch import failure_line, run_fem
 
 PROCESS_FILE = "process.json"  # run_case's record of the process it ran into a result folder
 
@@ -32,8 +32,7 @@ def run_case(scene: Path, out: Path, fidelity: str, ranks: int = 1, fields: bool
                    *(["--checkpoint"] if checkpoint else []), ranks=ranks)
     rec: dict[str, Any] = {"scene": str(scene), "exit_code": proc.returncode, "wall_s": time.perf_counter() - t0}
     if proc.returncode not in (0, 3):
-        lines = proc.stderr.strip().splitlines()
-        rec["error"] = next((ln for ln in lines if ln.startswith("error:")), lines[-1] if lines else "?")
+        rec["error"] = failure_line(proc.stderr)
         return rec
     folder = written_folder(out, proc.returncode)
     side = json.loads((folder / "sidecar.json").read_text())

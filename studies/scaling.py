@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fem.launch import run_fem
+from fem.launch import failure_line, run_fem
 from fem.petsc_options import AUTO_MEMORY_FRACTION, MEMORY_FITS
-from studies.showcase import CUFF_SHOWCASE_MESH_MM, SHOWCASE_MESH_MM, SHOWCASES, showcase
+from studies.showcase import CUFF_LARGE_MESH_MM, CUFF_SHOWCASE_MESH_MM, SHOWCASE_MESH_MM, SHOWCASES, showcase
 from studies.sweep import write_if_changed
 
 FAMILIES: dict[str, tuple[str, list[float]]] = {
@@ -77,8 +77,8 @@ def probe(scene: str, h: float, solver: str, ranks: int, out: Path, mesh_only: b
     extra = ["--petsc", *(f"{k}={v}" for k, v in petsc.items())] if petsc else []
     proc = run_fem(*args, *(["--mesh-only"] if mesh_only else []), *extra, ranks=ranks, module="fem.linear_probe")
     if proc.returncode != 0 or not path.exists():
-        lines = proc.stderr.strip().splitlines() or ["?"]
-        return {"scene_file": scene, "mesh_size_mm": h, "solver": solver, "ranks": ranks, "error": lines[-1]}
+        return {"scene_file": scene, "mesh_size_mm": h, "solver": solver, "ranks": ranks,
+                "error": failure_line(proc.stderr)}
     rec = json.loads(path.read_text())
     rec.pop("versions", None)
     return rec
@@ -346,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--showcase", nargs="?", const="tube", choices=sorted(SHOWCASES),
                     help=f"only a showcase run: the tube at {SHOWCASE_MESH_MM} mm with GAMG (about 80 min; the "
                          f"default), the cuff chamber at {CUFF_SHOWCASE_MESH_MM} mm with BDDC to 120 mmHg, or the "
-                         "same at 0.6 mm (cuff_large, some 5 h); each checkpoints and resumes when run again")
+                         f"same at {CUFF_LARGE_MESH_MM} mm (cuff_large, about 2 h); each checkpoints and resumes "
+                         "when run again")
     ap.add_argument("--project-only", action="store_true",
                     help="only the projection again, from the records in --out (after make scaling-large)")
     args = ap.parse_args(argv)

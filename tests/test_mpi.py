@@ -333,3 +333,36 @@ def test_a_run_on_eight_ranks_repeats_its_partition_and_krylov_counts(tmp_path):
         runs.append((side["mesh"]["cells_per_rank"], [s["linear_iterations"] for s in steps]))
     assert len(runs[0][0]) == 8 and sum(runs[0][0]) == side["mesh"]["cells"]
     assert runs[0] == runs[1]
+
+
+@pytest.mark.mpi
+def test_a_rank_killed_by_a_signal_is_named_by_the_launcher(tmp_path):
+    """A rank that a signal ends prints no Python error (the kernel's out-of-memory killer sends
+    SIGKILL): mpirun's separators were the study's whole message.  ``failure_line`` names the rank
+    and the signal instead."""
+    import subprocess
+    import sys
+
+    from fem.launch import failure_line, fem_env
+
+    kill = tmp_path / "kill_rank1.py"
+    kill.write_text("import os, signal, time\nfrom mpi4py import MPI\n"
+                    "if MPI.COMM_WORLD.rank == 1:\n    os.kill(os.getpid(), signal.SIGKILL)\n"
+                    "MPI.COMM_WORLD.Barrier()\n")
+    proc = subprocess.run(["mpirun", "-n", "2", sys.executable, str(kill)], cwd=ROOT, env=fem_env(),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    line = failure_line(proc.stderr)
+    assert line.startswith("error: rank 1 was killed by signal 9 (Killed)"), proc.stderr
+    assert "out-of-memory" in line
+
+
+def test_failure_line_prefers_the_runs_own_error_and_skips_separators():
+    from fem.launch import failure_line
+
+    dashes = "-" * 74
+    assert failure_line(f"warning: x\nerror: scene.geometry.wf_mm: -1 must be > 0\n{dashes}\n") == \
+        "error: scene.geometry.wf_mm: -1 must be > 0"
+    assert failure_line(f"{dashes}\nPrimary job terminated normally, but 1 process returned\n{dashes}\n") == \
+        "Primary job terminated normally, but 1 process returned"
+    assert failure_line("") == "?"
