@@ -5,9 +5,9 @@ final load, measured (the scale-out record's showcase), with its record in ``res
   ``showcase.json``.
 - ``cuff``: one cuff chamber at 1.2 mm in plane (226,053 P2 DOFs) with BDDC, the cycle's inflation to
   its 120 mmHg peak; ``showcase_cuff.json``.
-- ``cuff_large``: the same at 0.6 mm (868,941 P2 DOFs; BDDC took 15.5 GiB for one tangent on 2 ranks),
-  some 5 h on 2 ranks by the BDDC time fit (N^1.38 from the 1.2 mm run's 48 min), more than a
-  session: ``showcase_cuff_large.json``.
+- ``cuff_large``: the same at 0.8 mm (506,085 P2 DOFs; BDDC took 8.3 GiB for one tangent on 2 ranks),
+  the largest cuff chamber whose run fits this machine: at 0.6 mm (868,941 DOFs) one tangent took
+  15.7 GiB, but the run was killed for memory (22.5 GiB) in its first step; ``showcase_cuff_large.json``.
 
 Every showcase runs with ``--checkpoint``: one cut off (a signal, a lost session) resumes from its
 last converged step when the same command is given again.
@@ -21,13 +21,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from fem.launch import run_fem
+from fem.launch import failure_line, run_fem
 
 SHOWCASE_MESH_MM = 0.21  # the tube at 1,039,089 P2 DOFs: the largest run of the iterative path here
 # The thin-layer showcase: one cuff chamber at 1.2 mm in plane (226,053 P2 DOFs; the cuff paper
 # meshed at 1 mm), BDDC on one subdomain per rank, the cycle's inflation to its 120 mmHg peak.
 CUFF_SHOWCASE_MESH_MM = 1.2
-CUFF_LARGE_MESH_MM = 0.6  # 868,941 P2 DOFs, the largest cuff chamber probed (results/scaling/probes)
+CUFF_LARGE_MESH_MM = 0.8  # 506,085 P2 DOFs: 0.6 mm (868,941) ran out of the machine's 24 GiB (module docstring)
 CUFF_STOP = '[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n'
 SHOWCASES = {
     "tube": ("tube_gamg_showcase", "cases/tube_neohooke.toml", "gamg", SHOWCASE_MESH_MM, ""),
@@ -55,7 +55,7 @@ def showcase(out: Path, ranks: int, which: str = "tube") -> dict:
     run = out / stem
     proc = run_fem("run", str(scene), "--out", str(run), "--no-render", "--checkpoint", ranks=ranks)
     if proc.returncode != 0:
-        return {"error": (proc.stderr.strip().splitlines() or ["?"])[-1]}
+        return {"error": failure_line(proc.stderr)}
     rec = showcase_record(run)
     (out / f"{stem}.json").write_text(json.dumps(rec, indent=1))
     return rec
