@@ -185,7 +185,8 @@ PERIODIC_H16 = OrderStudy(case="cases/cuff/periodic_chamber_sylgard184.toml", na
                           overlay=CUFF_STOP, key="inflation_mm_at_120mmHg", qois=cuff_qois,
                           fidelity={"mesh_size_mm": 16.0})
 PERIODIC_WHY = ("refine = 3 of the 8 mm grid is 189,219 DOFs (refine 1, 2: 8,883, 59,715), some 40 min on 2 "
-                "ranks; the same chamber on a 16 mm grid observes the order at refine 1, 2, 3")
+                "ranks: this family's extra level (--levels 1 2 3, resumable from its checkpoint), read wherever "
+                "it has finished.  Until then the same chamber on a 16 mm grid observes the order at refine 1, 2, 3")
 MODEL_A_WHY = ("refine = 3 of the 16 mm grid is about 5e5 P2 DOFs (refine 1, 2: 22,587, 154,875): beyond MUMPS "
                "on this machine for a path of some 100 factorizations, and GAMG does not converge on the cuff "
                "(results/scaling)")
@@ -244,7 +245,8 @@ FAMILIES: dict[str, Family] = {
         case="cases/cuff/periodic_chamber_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
         ladder=_cuff_ladder(8.0, (8, 4), ("fast", "accurate")),
-        reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=PERIODIC_WHY),
+        reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=PERIODIC_WHY,
+        extra_levels=(3,)),
     # The six-chamber cuff, Model A (quarter): two levels of a 16 mm grid, the order from the
     # periodic chamber on the same grid (the same layers and the same chamber section).
     "cuff_modelA": Family(
