@@ -333,4 +333,4 @@ def test_showcase_overlays_change_only_the_solver_the_mesh_and_the_end(tmp_path,
     assert cuff.solver.linear == "bddc" and cuff.fidelity(None).mesh_size_mm == 1.2
     assert cuff.pressures == base.pressures and cuff.materials == base.materials and cuff.bcs == base.bcs
     assert [(s.qoi, s.above) for s in cuff.stop] == [("pressure_mmHg", 119.999)]
-    assert large.solver.linear == "bddc" and large.fidelity(None).mesh_size_mm == 0.6 and large.stop == cuff.stop
+    assert large.solver.linear == "bddc" and large.fidelity(None).mesh_size_mm == 0.8 and large.stop == cuff.stop
