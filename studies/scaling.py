@@ -346,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--showcase", nargs="?", const="tube", choices=sorted(SHOWCASES),
                     help=f"only a showcase run: the tube at {SHOWCASE_MESH_MM} mm with GAMG (about 80 min; the "
                          f"default), the cuff chamber at {CUFF_SHOWCASE_MESH_MM} mm with BDDC to 120 mmHg, or the "
-                         f"same at {CUFF_LARGE_MESH_MM} mm (cuff_large, about 2 h); each checkpoints and resumes "
+                         f"same at {CUFF_LARGE_MESH_MM} mm (cuff_large, about 2.4 h); each checkpoints and resumes "
                          "when run again")
     ap.add_argument("--project-only", action="store_true",
                     help="only the projection again, from the records in --out (after make scaling-large)")

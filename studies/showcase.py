@@ -5,7 +5,7 @@ final load, measured (the scale-out record's showcase), with its record in ``res
   ``showcase.json``.
 - ``cuff``: one cuff chamber at 1.2 mm in plane (226,053 P2 DOFs) with BDDC, the cycle's inflation to
   its 120 mmHg peak; ``showcase_cuff.json``.
-- ``cuff_large``: the same at 0.8 mm (506,085 P2 DOFs; BDDC took 8.3 GiB for one tangent on 2 ranks),
+- ``cuff_large``: the same at 0.8 mm (506,085 P2 DOFs; 2.4 h and 17.7 GiB on 2 ranks, measured),
   the largest cuff chamber whose run fits this machine: at 0.6 mm (868,941 DOFs) one tangent took
   15.7 GiB, but the run was killed for memory (22.5 GiB) in its first step; ``showcase_cuff_large.json``.
 
