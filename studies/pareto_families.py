@@ -190,8 +190,8 @@ PERIODIC_WHY = ("refine = 3 of the 8 mm grid is 189,219 DOFs (refine 1, 2: 8,883
 MODEL_A_WHY = ("refine = 3 of the 16 mm grid is about 5e5 P2 DOFs (refine 1, 2: 22,587, 154,875): beyond MUMPS "
                "on this machine for a path of some 250 factorizations (refine 2 took 257 Newton iterations), and "
                "GAMG does not converge on the cuff (results/scaling).  BDDC does: the cuff chamber at 506,085 DOFs "
-               "took 54-59 s per Newton iteration on 2 ranks (the 0.8 mm showcase, docs/cluster.md), some 4 h for "
-               "this path: not run")
+               "took about 60 s per Newton iteration on 2 ranks (the 0.8 mm showcase, docs/cluster.md), some 4 h "
+               "for this path: not run")
 MODEL_B_WHY = ("refine = 3 of the 16 mm grid is some 4.5e5 P2 DOFs, as Model A's: beyond MUMPS on this machine for "
                "a path of some 250 factorizations (refine 2 took 242 Newton iterations); BDDC, some 4 h as for "
                "Model A: not run")

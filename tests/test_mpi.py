@@ -346,7 +346,7 @@ def test_a_rank_killed_by_a_signal_is_named_by_the_launcher(tmp_path):
     from fem.launch import failure_line, fem_env
 
     kill = tmp_path / "kill_rank1.py"
-    kill.write_text("import os, signal, time\nfrom mpi4py import MPI\n"
+    kill.write_text("import os, signal\nfrom mpi4py import MPI\n"
                     "if MPI.COMM_WORLD.rank == 1:\n    os.kill(os.getpid(), signal.SIGKILL)\n"
                     "MPI.COMM_WORLD.Barrier()\n")
     proc = subprocess.run(["mpirun", "-n", "2", sys.executable, str(kill)], cwd=ROOT, env=fem_env(),
