@@ -178,12 +178,23 @@ def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | 
     return row
 
 
-def front(points: list[dict[str, Any]]) -> list[str]:
-    """Labels of the points no other point beats in both wall time and error."""
+def front(points: list[dict[str, Any]], tie: float = 1e-6) -> list[str]:
+    """Labels of the points no other point beats in both wall time and error.
+
+    Errors within ``tie`` (relative) of each other count as equal: two points that converge to
+    the same discrete state differ only by their Newton tolerances (e.g. 2.4091246849e-2 against
+    2.4091246856e-2), and the slower of them is not on the front."""
     ok = [p for p in points if isinstance(p.get("error_rel"), float)]
+
+    def better(q: dict[str, Any], p: dict[str, Any]) -> bool:
+        return q["error_rel"] < p["error_rel"] * (1.0 - tie)
+
+    def as_good(q: dict[str, Any], p: dict[str, Any]) -> bool:
+        return q["error_rel"] <= p["error_rel"] * (1.0 + tie)
+
     return [p["label"] for p in sorted(ok, key=lambda p: p["wall_s"])
-            if not any(q["wall_s"] <= p["wall_s"] and q["error_rel"] < p["error_rel"] or
-                       q["wall_s"] < p["wall_s"] and q["error_rel"] <= p["error_rel"] for q in ok)]
+            if not any(q["wall_s"] <= p["wall_s"] and better(q, p) or q["wall_s"] < p["wall_s"] and as_good(q, p)
+                       for q in ok if q is not p)]
 
 
 def _reference(fam: Family, rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
@@ -288,7 +299,8 @@ def figure(result: dict[str, Any], path: Path) -> None:
     ax.set_xlabel("wall time (s)")
     ax.set_ylabel(f"relative error of {result['key']}")
     ax.set_title(f"{result['family']}: error against the extrapolated reference")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # no error to plot without a reference (--skip-reference)
+        ax.legend(fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

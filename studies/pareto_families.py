@@ -93,6 +93,11 @@ REFERENCE_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.02}
 LOOSE = {"newton_rtol": 1e-6}
 HEX = {"cell": "hexahedron"}
 CUFF_BIG_STEPS = {"dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25}  # of the 37 s cycle
+# The periodic chamber's references start where the step control lands from 0.1 after seven failed
+# attempts at refine 1, 2 and 3 alike (0.1 / 2^7; the 1 mm top layer stiffens as a membrane only
+# once it has deflected).  The accepted steps are the same: refine 1, 2 gave the same states to
+# 1e-13 mm in 112 and 127 Newton iterations instead of 185 and 239 (docs/fidelity.md).
+PERIODIC_REFERENCE_START = {"dt_initial": 0.1 / 2**7}
 
 
 # The graded zones at the clamp and the tip (geometry/actuator.py), set by a fidelity for itself
@@ -180,13 +185,14 @@ SHORT_GRADED = dataclasses.replace(SHORT, name="bending_short_segment_graded", g
 CUFF_STOP = '[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n'
 CUFF_CYCLE_STEPS = {"dt_initial": 0.022727, "dt_min": 1e-4, "dt_max": 0.022727}
 # The periodic chamber on a 16 mm grid at refine 1, 2, 3 (3,483 / 22,851 / 71,787 DOFs): the order
-# study of the periodic chamber and of Model A (its own 16 mm, so both families share its runs)
+# study of Models A and B (their own 16 mm grid; the families share its runs), and the periodic
+# chamber's cross-check of its own three levels on the 8 mm grid
 PERIODIC_H16 = OrderStudy(case="cases/cuff/periodic_chamber_sylgard184.toml", name="cuff_periodic_h16",
                           overlay=CUFF_STOP, key="inflation_mm_at_120mmHg", qois=cuff_qois,
-                          fidelity={"mesh_size_mm": 16.0})
-PERIODIC_WHY = ("refine = 3 of the 8 mm grid is 189,219 DOFs (refine 1, 2: 8,883, 59,715), some 40 min on 2 "
-                "ranks: this family's extra level (--levels 1 2 3, resumable from its checkpoint), read wherever "
-                "it has finished.  Until then the same chamber on a 16 mm grid observes the order at refine 1, 2, 3")
+                          fidelity={"mesh_size_mm": 16.0},
+                          # its own grid: the same runs for every family (the periodic chamber's
+                          # references start smaller, its order study as measured)
+                          grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS})
 MODEL_A_WHY = ("refine = 3 of the 16 mm grid is about 5e5 P2 DOFs (refine 1, 2: 22,587, 154,875): beyond MUMPS "
                "on this machine for a path of some 250 factorizations (refine 2 took 257 Newton iterations), and "
                "GAMG does not converge on the cuff (results/scaling).  BDDC does: the cuff chamber at 506,085 DOFs "
@@ -242,14 +248,14 @@ FAMILIES: dict[str, Family] = {
         ladder=_cuff_ladder(4.0, (8, 6, 4), ("fast", "accurate")),
         reference_solver={"rtol": 1e-9}, targets=CUFF_TARGETS),
     # One inner chamber of the row (the reduced model of Model B): the cuff chamber's grid and
-    # ladder, two levels at the order study's order; its scenes run the coarse preset (8 mm, the
-    # cycle's 44 steps), kept as baseline.
+    # ladder, three levels (refine 3 is 189,219 DOFs: 55 min on 2 ranks from the first step of 0.1,
+    # half of it that step's failed attempts); its scenes run the coarse preset (8 mm, the cycle's
+    # 44 steps), kept as baseline.
     "cuff_periodic": Family(
         case="cases/cuff/periodic_chamber_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
-        grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
+        grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS, **PERIODIC_REFERENCE_START}, overlay=CUFF_STOP,
         ladder=_cuff_ladder(8.0, (8, 4), ("fast", "accurate")),
-        reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=PERIODIC_WHY,
-        extra_levels=(3,)),
+        reference_solver={"rtol": 1e-9}, levels=(1, 2, 3), order_study=PERIODIC_H16),
     # The six-chamber cuff, Model A (quarter): two levels of a 16 mm grid, the order from the
     # periodic chamber on the same grid (the same layers and the same chamber section).
     "cuff_modelA": Family(

@@ -82,6 +82,17 @@ def test_front_keeps_only_points_nothing_beats():
     assert pareto.front(pts) == ["a", "b"]
 
 
+def test_front_takes_the_same_state_to_newton_tolerance_as_a_tie():
+    """Two points that end on one discrete state (the periodic chamber's fast and h8_q2_big:
+    errors 2.40912468559e-2 and 2.40912468493e-2) tie: the slower is off the front.  A real
+    difference of 1e-4 relative still counts."""
+    same = [{"label": "fast", "wall_s": 10.2, "error_rel": 0.024091246855944992},
+            {"label": "big", "wall_s": 24.5, "error_rel": 0.024091246849267667}]
+    assert pareto.front(same) == ["fast"]
+    apart = [same[0], {"label": "big", "wall_s": 24.5, "error_rel": 0.024091246855944992 * (1 - 1e-4)}]
+    assert pareto.front(apart) == ["fast", "big"]
+
+
 def test_refine_divides_every_grid_interval_including_the_thin_layers():
     """refine = 2 on the actuator's grid: 8x the tetrahedra, the same volumes, and the 0.5 mm
     fiber layer two elements thick (its cells are half as tall: 2x the cells per section)."""
@@ -341,10 +352,11 @@ def test_an_order_study_row_of_the_block_family_reads_the_study_quantities():
 
 def test_the_cuff_families_baselines_are_the_shipped_default_and_models_a_b_borrow_the_periodic_order(tmp_path):
     """The periodic chamber and Models A and B run the coarse preset by default: each family's
-    baseline must be that preset as shipped (the wall-time ratios are against it).  All three
-    take their order from the periodic chamber on a 16 mm grid (the models' own; the same layers
-    and chamber section) at refine 1, 2, 3, from the same runs: the families write the same
-    scene text for them.  On an exact expansion of order 2 Model A's two levels extrapolate
+    baseline must be that preset as shipped (the wall-time ratios are against it).  Models A and
+    B take their order from the periodic chamber on a 16 mm grid (the models' own; the same layers
+    and chamber section) at refine 1, 2, 3; the periodic chamber, which observes its own on three
+    levels of its 8 mm grid, runs the same study as its cross-check, from the same runs: the
+    families write the same scene text for them.  On an exact expansion of order 2 Model A's two levels extrapolate
     exactly, with Roache's two-grid factor 3."""
     from scenes import load_scene
 
@@ -364,7 +376,12 @@ def test_the_cuff_families_baselines_are_the_shipped_default_and_models_a_b_borr
         for model in ("cuff_modelA", "cuff_modelB"):
             assert made[model][f"order_r{r}"] != periodic[f"order_r{r}"]
             assert made[model][f"order_r{r}"].read_text() == periodic[f"order_r{r}"].read_text()
-    assert load_scene(periodic["reference_r2"]).fidelity("point").mesh_size_mm == 8.0
+    assert load_scene(periodic["reference_r3"]).fidelity("point").mesh_size_mm == 8.0
+    assert pareto.FAMILIES["cuff_periodic"].levels == (1, 2, 3)
+    # its references start where the step control landed after seven failed attempts; the shared
+    # order study keeps the first step of 0.1 it was measured with
+    assert load_scene(periodic["reference_r3"]).fidelity("point").dt_initial == 0.1 / 2**7
+    assert load_scene(periodic["order_r1"]).fidelity("point").dt_initial == 0.1
     order = load_scene(jobs["order_r3"])
     assert order.geometry["periodic"] is True and order.fidelity("point").mesh_size_mm == 16.0
     assert order.fidelity("point").refine == 3 and load_scene(jobs["reference_r2"]).fidelity("point").refine == 2
