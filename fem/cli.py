@@ -19,7 +19,7 @@ from pathlib import Path
 from geometry import GeometryError
 from materials.errors import MaterialError
 
-from .errors import ConvergenceError, SceneError
+from .errors import SECONDARY, ConvergenceError, SceneError
 
 EXIT_INPUT, EXIT_CONVERGENCE = 2, 3
 
@@ -148,6 +148,13 @@ def _abort_all_ranks(exc: Exception) -> None:
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
+    if getattr(exc, SECONDARY, False):
+        # another rank failed first and is ending the job: its line is the one.  Wait for its
+        # abort (an abort from here could end it before it has printed), then end anyway.
+        import time
+
+        time.sleep(20.0)
+        comm.Abort(1)
     fd, log = tempfile.mkstemp(prefix=f"spa-fem-rank{comm.rank}-", suffix=".log")
     with os.fdopen(fd, "w") as f:
         f.write("".join(traceback.format_exception(exc)))

@@ -26,7 +26,7 @@ from scenes import (
 from .bordered import ArcLengthNewton, VolumeControlledNewton
 from .checkpoint import Checkpoint, checkpoint_folder, refusal, run_identity
 from .checkpoint import put as checkpoint_put
-from .errors import SceneError
+from .errors import SECONDARY, SceneError
 from .imperfection import apply_imperfection
 from .locate import Locator
 from .newton import MinDetF, NewtonSolver
@@ -345,11 +345,16 @@ def run_scene(
         # raised on every rank alike (input checks, the collective writes): tidy up together
         folder.discard()
         raise
-    except BaseException:
+    except BaseException as exc:
         # possibly on this rank only, while the others are inside a collective call: no
         # collective clean-up, which would hang (the command line then ends every rank)
         if comm.size == 1:
             folder.discard()
+        elif not folder.path.exists():
+            # another rank failed first and removed the folder (folder.abandon) before ending the
+            # job: this rank's error (writing into the removed folder) is its consequence, and the
+            # cause alone gets the one line
+            setattr(exc, SECONDARY, True)
         else:
             folder.abandon()
         raise

@@ -144,25 +144,33 @@ def test_antisymmetric_modes_one_and_two_ranks_agree(tmp_path):
 
 
 @pytest.mark.mpi
-def test_a_failure_on_one_rank_ends_all_ranks(tmp_path):
+@pytest.mark.parametrize("rank0", ["goes_on", "writes_into_the_removed_folder"])
+def test_a_failure_on_one_rank_ends_all_ranks(tmp_path, rank0):
     """An error raised on rank 1 alone, at the end of a run, while rank 0 goes on into the
     collective writes.  Without the abort the job hung there (measured: killed by the 120 s
-    timeout); with it, every rank ends at once with one line naming the rank."""
+    timeout); with it, every rank ends at once with one line naming the rank.  Rank 1 removes
+    the partial folder before it ends the job; a rank 0 that writes into it first then fails as
+    well (FileNotFoundError), and that consequence must not add a second line (it did, now and
+    then, before: a race with the abort)."""
     import subprocess
     import sys
     import time
 
     from fem.launch import fem_env
 
+    wait = rank0 == "writes_into_the_removed_folder"
     inject = tmp_path / "fail_on_rank1.py"
     inject.write_text(
-        "import sys\n"
+        "import os, sys, time\n"
         "from mpi4py import MPI\n"
         "import fem.output as out\n"
         "write = out.ResultFolder.write_history\n"
         "def failing(self, rows, units):\n"
         "    if MPI.COMM_WORLD.rank == 1:\n"
         "        raise OSError('injected on rank 1')\n"
+        "    t0 = time.time()\n"
+        f"    while {wait} and os.path.exists(self.path) and time.time() - t0 < 30:\n"
+        "        time.sleep(0.001)\n"
         "    return write(self, rows, units)\n"
         "out.ResultFolder.write_history = failing\n"
         "from fem.cli import main\n"
