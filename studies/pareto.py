@@ -194,7 +194,7 @@ def front(points: list[dict[str, Any]], tie: float = 1e-6) -> list[str]:
 
     return [p["label"] for p in sorted(ok, key=lambda p: p["wall_s"])
             if not any(q["wall_s"] <= p["wall_s"] and better(q, p) or q["wall_s"] < p["wall_s"] and as_good(q, p)
-                       for q in ok if q is not p)]
+                       for q in ok)]
 
 
 def _reference(fam: Family, rows: list[dict[str, Any]], key: str) -> dict[str, Any]:

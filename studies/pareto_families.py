@@ -184,15 +184,14 @@ SHORT_GRADED = dataclasses.replace(SHORT, name="bending_short_segment_graded", g
 # 44 equal steps are the cuff scenes' presets' (the cycle plots); the big steps the ladder's.
 CUFF_STOP = '[[stop]]\nqoi = "pressure_mmHg"\nabove = 119.999\n'
 CUFF_CYCLE_STEPS = {"dt_initial": 0.022727, "dt_min": 1e-4, "dt_max": 0.022727}
-# The periodic chamber on a 16 mm grid at refine 1, 2, 3 (3,483 / 22,851 / 71,787 DOFs): the order
-# study of Models A and B (their own 16 mm grid; the families share its runs), and the periodic
-# chamber's cross-check of its own three levels on the 8 mm grid
+# Models A and B's level-1 grid: 16 mm in plane, one element through each layer
+CUFF_H16_GRID = {"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}
+# The periodic chamber on that grid at refine 1, 2, 3 (3,483 / 22,851 / 71,787 DOFs): the order
+# study of Models A and B (the families share its runs), and the periodic chamber's cross-check of
+# its own three levels on the 8 mm grid.  Its own grid, so that every family writes the same runs
+# (the periodic chamber's references start smaller; the study as measured).
 PERIODIC_H16 = OrderStudy(case="cases/cuff/periodic_chamber_sylgard184.toml", name="cuff_periodic_h16",
-                          overlay=CUFF_STOP, key="inflation_mm_at_120mmHg", qois=cuff_qois,
-                          fidelity={"mesh_size_mm": 16.0},
-                          # its own grid: the same runs for every family (the periodic chamber's
-                          # references start smaller, its order study as measured)
-                          grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS})
+                          overlay=CUFF_STOP, key="inflation_mm_at_120mmHg", qois=cuff_qois, grid=CUFF_H16_GRID)
 MODEL_A_WHY = ("refine = 3 of the 16 mm grid is about 5e5 P2 DOFs (refine 1, 2: 22,587, 154,875): beyond MUMPS "
                "on this machine for a path of some 250 factorizations (refine 2 took 257 Newton iterations), and "
                "GAMG does not converge on the cuff (results/scaling).  BDDC does: the cuff chamber at 506,085 DOFs "
@@ -260,7 +259,7 @@ FAMILIES: dict[str, Family] = {
     # periodic chamber on the same grid (the same layers and the same chamber section).
     "cuff_modelA": Family(
         case="cases/cuff/cuffA_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
-        grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
+        grid=CUFF_H16_GRID, overlay=CUFF_STOP,
         ladder=_cuff_ladder(8.0, (16, 8), ()),
         reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=MODEL_A_WHY),
     # Model B (separate chambers, one inlet each; Model A's chambers without the channels that
@@ -268,7 +267,7 @@ FAMILIES: dict[str, Family] = {
     # grid with the big steps is left out: on Model A it cost 1.04x the baseline for the same answer.
     "cuff_modelB": Family(
         case="cases/cuff/cuffB_sylgard184.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
-        grid={"mesh_size_mm": 16.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
+        grid=CUFF_H16_GRID, overlay=CUFF_STOP,
         ladder=_cuff_ladder(8.0, (16,), ()),
         reference_solver={"rtol": 1e-9}, levels=(1, 2), order_study=PERIODIC_H16, why_levels=MODEL_B_WHY),
 }
