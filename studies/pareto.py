@@ -34,7 +34,8 @@ baseline marked) and ``summary.md``, which also checks each family's targets
 iterations per step) as met, missed or not measured.
 
 Each family models only what its quantities need: the free-bending ramp stops at 185 deg, the
-block-force ramp at 100 kPa, the cuff chamber's at 120 mmHg (the hold and the release of the
+block-force ramp at 100 kPa (its references at the first step past 76.5 kPa: their quantities
+are read at 25 and 75 kPa), the cuff chamber's at 120 mmHg (the hold and the release of the
 cycle retrace it: the material is elastic and the run quasi-static).
 """
 
@@ -94,8 +95,9 @@ def jobs(family: str, fam: Family, out: Path) -> list[tuple[str, Path, Path, str
         made.append((label, path, out / "runs" / group / label, fid_name))
 
     for r in fam.levels:
-        add(family, f"reference_r{r}", overlay(fam.case, fam.overlay, f"{family}_reference_r{r}",
-                                               {**fam.grid, "refine": r}, fam.reference_solver), "point")
+        add(family, f"reference_r{r}", overlay(fam.case, fam.overlay + fam.reference_overlay,
+                                               f"{family}_reference_r{r}", {**fam.grid, "refine": r},
+                                               fam.reference_solver), "point")
     studies = [("order", fam.order_study)] if fam.order_study is not None else []
     studies += [(f"cross_{st.name}", st) for st in fam.cross_checks]
     for prefix, st in studies:

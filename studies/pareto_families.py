@@ -75,6 +75,9 @@ class Family:
     # reported beside the order study's (two discretizations of one problem must share the limit)
     cross_checks: tuple[OrderStudy, ...] = ()
     targets: tuple[Target, ...] = ()  # checked by the study, reported in summary.md
+    # TOML the reference levels add to ``overlay`` (an earlier stop: a level need not walk past
+    # the loads its quantities are read at)
+    reference_overlay: str = ""
 
 
 # Today's solver settings of the bending scenes (before this study) and the measured better ones:
@@ -167,6 +170,13 @@ BLOCK_WHY = ("refine = 3 of the graded grid is some 2.6e5 DOFs with the block (t
              "45 s and 7.3 GB per MUMPS factorization on 2 ranks, measured, fem.linear_probe); its path to 100 kPa "
              "would take some 2.5 h.  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; "
              "GAMG does not converge on the actuator (results/scaling)")
+# The block references' first step: the free actuator's refine 3 failed its first step of 0.01
+# and took 0.005 (BENDING_WHY); at refine 3 a failed attempt costs some 10 factorizations of 45 s.
+BLOCK_REFERENCE_START = {"dt_initial": 0.005}
+# The block references stop past 75 kPa (their quantities are read at 25 and 75 kPa; the quadratic
+# reader needs a sample beyond 75): a quarter of the path to 100 kPa saved, the states up to the
+# stop the same.
+BLOCK_REFERENCE_STOP = '\n[[stop]]\nqoi = "pressure_kPa"\nabove = 76.5\n'
 STOP_40KPA = '[[stop]]\nqoi = "pressure_kPa"\nabove = 39.999\n'
 # The first order study: a 10 mm segment with the same section, on the uniform grid
 SHORT = OrderStudy(
@@ -234,7 +244,7 @@ FAMILIES: dict[str, Family] = {
     # uniform grid, is in docs/fidelity.md; the graded one gives its block force to 0.03 %)
     "bending_block": Family(
         case="cases/bending/8-10-16_dragon_skin_10_block.toml", key="block_force_N_at_75kPa", qois=block_qois,
-        grid=GRADED_GRID,
+        grid={**GRADED_GRID, **BLOCK_REFERENCE_START}, reference_overlay=BLOCK_REFERENCE_STOP,
         overlay='[[stop]]\nqoi = "block_force_N"\nbelow = 0.0\n\n[[stop]]\nqoi = "pressure_kPa"\nabove = 99.999\n',
         ladder=tuple(p for p in _bending_ladder(NEW_SOLVER)
                      if p.label in ("baseline", "accurate_before", "fast", "accurate", "h4_q2", "h2_q2",

@@ -316,7 +316,8 @@ def test_the_bending_references_take_their_order_from_the_graded_segment(tmp_pat
     assert st is pareto_families.SHORT_GRADED and free.grid == st.grid == pareto_families.GRADED_GRID
     short = pareto_families.SHORT
     assert dataclasses.replace(st, name=short.name, grid=short.grid) == short
-    assert block.order_study is st and block.grid == pareto_families.GRADED_GRID
+    assert block.order_study is st and block.grid == {**pareto_families.GRADED_GRID,
+                                                      **pareto_families.BLOCK_REFERENCE_START}
     orders = [{lab: (path.read_text(), folder) for lab, path, folder, _ in pareto.jobs(name, fam, tmp_path / name)
                if lab.startswith("order_")} for name, fam in (("bending_free", free), ("bending_block", block))]
     assert [o[0] for o in orders[0].values()] == [o[0] for o in orders[1].values()]
@@ -422,3 +423,26 @@ def test_an_extra_level_under_way_is_reported_from_its_checkpoint(tmp_path, monk
     assert res["levels"] == [1] and [u["level"] for u in res["levels_under_way"]] == [2]
     assert res["levels_under_way"][0]["steps"] == 3 and res["levels_under_way"][0]["t"] == pytest.approx(0.15)
     assert "Refine 2 under way" in (tmp_path / "pareto" / "summary.md").read_text()
+
+
+def test_the_block_references_stop_past_75kPa_and_start_at_half_a_step(tmp_path):
+    """The block family's reference levels end at the first step past 76.5 kPa (their quantities
+    are read at 25 and 75 kPa) and start at 0.005 of the ramp; its ladder points keep the
+    family's stops (to 100 kPa, the deflection curve) and their own steps, and the free family's
+    references get no extra stop."""
+    from scenes import load_scene
+
+    def stops(name: str, prefix: str) -> dict[str, list[tuple[str, float | None]]]:
+        return {lab: [(s["qoi"], s.get("above")) for s in load_scene(path).data["stop"]]
+                for lab, path, _, _ in pareto.jobs(name, pareto.FAMILIES[name], tmp_path / name)
+                if lab.startswith(prefix)}
+
+    refs = stops("bending_block", "reference_")
+    assert sorted(refs) == ["reference_r1", "reference_r2"]
+    assert all(("pressure_kPa", 76.5) in s and ("pressure_kPa", 99.999) in s for s in refs.values())
+    ladder = stops("bending_block", "")
+    assert all(("pressure_kPa", 76.5) not in s for lab, s in ladder.items() if not lab.startswith("reference_"))
+    assert all(("pressure_kPa", 76.5) not in s for s in stops("bending_free", "reference_").values())
+    block = pareto.FAMILIES["bending_block"]
+    scene = tmp_path / "bending_block" / "scenes" / "bending_block" / "reference_r1.toml"
+    assert load_scene(scene).data["fidelity"]["point"]["dt_initial"] == 0.005 == block.grid["dt_initial"]
