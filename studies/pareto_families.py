@@ -166,16 +166,19 @@ BENDING_WHY = ("refine = 3 of the graded grid (240,933 DOFs) takes about 40 s pe
                "(--levels 1 2 3, resumable from its checkpoint), read wherever it has finished.  Until then the 10 "
                "mm segment on the same grid observes the order at refine 1, 2, 3; GAMG does not converge on the "
                "actuator (results/scaling)")
-BLOCK_WHY = ("refine = 3 of the graded grid is some 2.6e5 DOFs with the block (the free actuator's alone: 240,933, "
-             "45 s and 7.3 GB per MUMPS factorization on 2 ranks, measured, fem.linear_probe); its path to 100 kPa "
-             "would take some 2.5 h.  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; "
-             "GAMG does not converge on the actuator (results/scaling)")
+BLOCK_WHY = ("refine = 3 of the graded grid is 265,683 DOFs with the block, measured: 39.2 s per Newton iteration "
+             "on 2 ranks; its first step (0.005 of the ramp) took 40 iterations, the next ones 7-9, at 0.005 each "
+             "(the step control grows a step only after 5 or fewer): some 60 steps and 5.4 h to the references' "
+             "stop past 76.5 kPa.  It is this family's extra level (--levels 1 2 3, resumable from its "
+             "checkpoint).  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; GAMG does not "
+             "converge on the actuator (results/scaling)")
 # The block references' first step: the free actuator's refine 3 failed its first step of 0.01
 # and took 0.005 (BENDING_WHY); at refine 3 a failed attempt costs some 10 factorizations of 45 s.
 BLOCK_REFERENCE_START = {"dt_initial": 0.005}
 # The block references stop past 75 kPa (their quantities are read at 25 and 75 kPa; the quadratic
-# reader needs a sample beyond 75): a quarter of the path to 100 kPa saved, the states up to the
-# stop the same.
+# reader needs a sample beyond 75): the last quarter of the path to 100 kPa, which at refine 3 is
+# some 1.5 h.  At refine 1 and 2 the smaller first step's extra steps cost what the stop saves (98
+# and 175 Newton iterations, against 98 and 169 to 100 kPa from 0.01; the same forces to 1e-5 N).
 BLOCK_REFERENCE_STOP = '\n[[stop]]\nqoi = "pressure_kPa"\nabove = 76.5\n'
 STOP_40KPA = '[[stop]]\nqoi = "pressure_kPa"\nabove = 39.999\n'
 # The first order study: a 10 mm segment with the same section, on the uniform grid
