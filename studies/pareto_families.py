@@ -166,12 +166,12 @@ BENDING_WHY = ("refine = 3 of the graded grid (240,933 DOFs) takes about 40 s pe
                "(--levels 1 2 3, resumable from its checkpoint), read wherever it has finished.  Until then the 10 "
                "mm segment on the same grid observes the order at refine 1, 2, 3; GAMG does not converge on the "
                "actuator (results/scaling)")
-BLOCK_WHY = ("refine = 3 of the graded grid is 265,683 DOFs with the block, measured: 39.2 s per Newton iteration "
-             "on 2 ranks; its first step (0.005 of the ramp) took 40 iterations, the next ones 7-9, at 0.005 each "
-             "(the step control grows a step only after 5 or fewer): some 60 steps and 5.4 h to the references' "
-             "stop past 76.5 kPa.  It is this family's extra level (--levels 1 2 3, resumable from its "
-             "checkpoint).  The 10 mm segment on the same grid observes the order at refine 1, 2, 3; GAMG does not "
-             "converge on the actuator (results/scaling)")
+BLOCK_WHY = ("refine = 3 of the graded grid is 265,683 DOFs with the block, measured: 39-40 s per Newton iteration "
+             "on 2 ranks; its first step (0.005 of the ramp) took 40 iterations, the next ones 6-9 at 0.005 (the "
+             "step control grows a step only after 5 or fewer) until 20 kPa; 17 steps to 22.5 kPa took 2.07 h, and "
+             "the rest to the references' stop past 76.5 kPa is some 2 h more.  It is this family's extra level "
+             "(--levels 1 2 3, resumable from its checkpoint).  The 10 mm segment on the same grid observes the "
+             "order at refine 1, 2, 3; GAMG does not converge on the actuator (results/scaling)")
 # The block references' first step: the free actuator's refine 3 failed its first step of 0.01
 # and took 0.005 (BENDING_WHY); at refine 3 a failed attempt costs some 10 factorizations of 45 s.
 BLOCK_REFERENCE_START = {"dt_initial": 0.005}
