@@ -37,6 +37,8 @@ def run_one(scene: str, fidelity: str, ranks: int, out: Path) -> dict:
         "scene": scene, "fidelity": fidelity, "ranks": ranks, "status": side["status"],
         "dofs": side["mesh"]["dofs"], "cells": side["mesh"]["cells"], "mesh_size_mm": side["mesh"]["mesh_size_mm"],
         "wall_s": round(side["wall_s"]["total_s"], 3), "solve_s": round(side["wall_s"]["solve_s"], 3),
+        # the part of wall_s spent compiling kernels the JIT cache did not hold (fem.jit.compiled)
+        "jit_compile_s": round(side["wall_s"].get("jit_compile_s", 0.0), 3),
         "assemble_s": round(side["wall_s"]["assemble_s"], 3),
         "linear_solve_s": round(side["wall_s"]["linear_solve_s"], 3),
         "newton_iterations": side["newton_iterations_total"], "steps": side["steps"],

@@ -28,6 +28,7 @@ from .checkpoint import Checkpoint, checkpoint_folder, refusal, run_identity
 from .checkpoint import put as checkpoint_put
 from .errors import SECONDARY, SceneError
 from .imperfection import apply_imperfection
+from .jit import compiled
 from .locate import Locator
 from .newton import MinDetF, NewtonSolver
 from .output import ResultFolder, check_out, command_line, project_version, versions
@@ -280,7 +281,9 @@ def run_scene(
         wall = {"mesh_s": t_mesh - t_start, "setup_s": t_setup - t_mesh, "solve_s": t_solve - t_setup,
                 "reference_s": t_ref - t_solve, "total_s": time.perf_counter() - t_start,
                 "assemble_s": sum(s.assemble_s for s in result.steps),
-                "linear_solve_s": sum(s.solve_s for s in result.steps)}
+                "linear_solve_s": sum(s.solve_s for s in result.steps),
+                # the C build of kernels the cache did not hold (rank 0 builds, the others wait)
+                **{k: comm.allreduce(v, op=MPI.MAX) for k, v in compiled().items()}}
         folder.write_history(rows, units)
         peak_file = None
         # the top of a cycle, or with no final_state.vtu (--no-render) the last step too

@@ -159,8 +159,13 @@ def row_qois(label: str, fam: Family) -> Callable[[list[dict[str, Any]]], dict[s
 def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | None) -> dict[str, Any]:
     hist = rec.get("history", [])
     its = [s.get("newton_iterations", 0) for s in hist]
+    # The wall time compared is the process's without the C build of kernels the JIT cache did not
+    # hold: the first run of a form pays it (20-45 s here), whichever point of the ladder that is,
+    # and it would bias the ratio to the baseline, which runs first (fem.jit.compiled).
+    jit_s = float((side or {}).get("wall_s", {}).get("jit_compile_s", 0.0))
     row: dict[str, Any] = {
-        "label": label, "status": rec.get("status", rec.get("error")), "wall_s": round(rec["wall_s"], 2),
+        "label": label, "status": rec.get("status", rec.get("error")), "wall_s": round(rec["wall_s"] - jit_s, 2),
+        "process_wall_s": round(rec["wall_s"], 2), "jit_compile_s": round(jit_s, 2),
         "solve_s": rec.get("solve_s"), "dofs": rec.get("dofs"), "ranks": rec.get("ranks"),
         "newton_iterations": rec.get("newton_iterations"), "steps": rec.get("steps"),
         "median_newton_per_step": statistics.median(its) if its else None,
@@ -326,7 +331,7 @@ def summary_md(results: list[dict[str, Any]]) -> str:
             order = f"{ref['observed_order']:.2f}" if ref.get("observed_order") else "none"
             levels = ", ".join(str(r) for r in ref["levels"])
             how = (f"GCI, safety factor {ref['safety_factor']:g}" if "safety_factor" in ref
-                   else "the change between the last two levels")
+                   else f"the change between the last two levels, a lower bound: {ref.get('note', 'no order')}")
             source = f" (order from {ref['order_from']})" if ref.get("order_from") else ""
             lines += [f"Reference (refine {levels}: {', '.join(f'{v:.5g}' for v in ref['values'])} at "
                       f"{', '.join(f'{d:,}' for d in ref['dofs'])} DOFs): observed order {order}{source}, "

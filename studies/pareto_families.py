@@ -166,11 +166,12 @@ BENDING_WHY = ("refine = 3 of the graded grid (240,933 DOFs) takes about 40 s pe
                "(--levels 1 2 3, resumable from its checkpoint), read wherever it has finished.  Until then the 10 "
                "mm segment on the same grid observes the order at refine 1, 2, 3; GAMG does not converge on the "
                "actuator (results/scaling)")
-BLOCK_WHY = ("refine = 3 of the graded grid is 265,683 DOFs with the block, measured: 39-40 s per Newton iteration "
-             "on 2 ranks; its first step (0.005 of the ramp) took 40 iterations, the next ones 6-9 at 0.005 (the "
-             "step control grows a step only after 5 or fewer) until 20 kPa; 17 steps to 22.5 kPa took 2.07 h, and "
-             "the rest to the references' stop past 76.5 kPa is some 2 h more.  It is this family's extra level "
-             "(--levels 1 2 3, resumable from its checkpoint).  The 10 mm segment on the same grid observes the "
+BLOCK_WHY = ("refine = 3 of the graded grid is 265,683 DOFs with the block: 222 Newton iterations in 30 steps, "
+             "2.92 h of stepping on 2 ranks (39-40 s per iteration, 9.6 GB), measured: it is this family's extra "
+             "level (--levels 1 2 3, resumable from its checkpoint), which make pareto reads once it has finished.  "
+             "It gave 1.1153 N at 75 kPa: the force fell 0.10 % from refine 1 to 2 and 0.37 % from 2 to 3, no "
+             "order, 0.33 % below this two-level limit and outside its bar; the deflection converged at 1.41 to "
+             "5.3055 mm, inside this bar (docs/fidelity.md).  The 10 mm segment on the same grid observes the "
              "order at refine 1, 2, 3; GAMG does not converge on the actuator (results/scaling)")
 # The block references' first step: the free actuator's refine 3 failed its first step of 0.01
 # and took 0.005 (BENDING_WHY); at refine 3 a failed attempt costs some 10 factorizations of 45 s.

@@ -117,3 +117,28 @@ def test_the_residual_skips_the_lifting_only_where_it_is_zero():
     ref = with_lifting(x)
     bare.axpy(-1.0, ref)
     assert bare.norm() > 1e-6 * ref.norm()
+
+
+def test_the_compile_counter_counts_a_cache_miss_and_not_a_hit(tmp_path):
+    """``fem.jit.compiled`` counts the C build of a module the cache does not hold, and nothing
+    for one it does: the benchmark subtracts it from the wall time (studies.pareto.record)."""
+    import ufl
+    from dolfinx import fem, mesh
+    from mpi4py import MPI
+
+    from fem.jit import compiled, configure
+
+    configure()
+    domain = mesh.create_unit_cube(MPI.COMM_SELF, 1, 1, 1)
+    # a literal no other form holds: a new signature, so a miss in a fresh cache directory
+    a = float(np.random.default_rng().uniform(1.0, 2.0))
+    form = a * ufl.dx(domain=domain)
+    params = {"cache_dir": str(tmp_path)}
+    before = compiled()
+    value = fem.assemble_scalar(fem.form(form, jit_params=params))
+    after_miss = compiled()
+    assert value == pytest.approx(a, rel=1e-12)
+    assert after_miss["jit_compiled_modules"] == before["jit_compiled_modules"] + 1
+    assert after_miss["jit_compile_s"] > before["jit_compile_s"]
+    fem.form(form, jit_params=params)  # the same form, now in the cache: a hit
+    assert compiled() == after_miss

@@ -446,3 +446,16 @@ def test_the_block_references_stop_past_75kPa_and_start_at_half_a_step(tmp_path)
     block = pareto.FAMILIES["bending_block"]
     scene = tmp_path / "bending_block" / "scenes" / "bending_block" / "reference_r1.toml"
     assert load_scene(scene).data["fidelity"]["point"]["dt_initial"] == 0.005 == block.grid["dt_initial"]
+
+
+def test_a_row_compares_the_wall_time_without_the_kernels_compiled_in_it():
+    """A cold JIT cache charges 20-45 s to whichever run compiles the forms first: the row's
+    wall_s leaves it out, and keeps the process's whole time beside it."""
+    hist = [{"pressure_kPa": p, "tip_angle_deg": 0.2 * p, "newton_iterations": 3} for p in (10.0, 20.0, 30.0, 40.0)]
+    rec = {"history": hist, "status": "stopped", "wall_s": 50.0}
+    side = {"wall_s": {"total_s": 48.0, "jit_compile_s": 20.0}, "fidelity": {}, "solver": {"spec": {}}}
+    fam = pareto.FAMILIES["bending_block"]
+    row = pareto.record("order_r2", rec, fam, side)
+    assert (row["wall_s"], row["process_wall_s"], row["jit_compile_s"]) == (30.0, 50.0, 20.0)
+    old = pareto.record("order_r2", rec, fam, {**side, "wall_s": {"total_s": 48.0}})  # a sidecar from before
+    assert (old["wall_s"], old["jit_compile_s"]) == (50.0, 0.0)
