@@ -23,7 +23,8 @@ mechanism, in the working directory or ``~/.config/dolfinx``) still overrides bo
 
 The time spent compiling is counted (``compiled()``), so that a benchmark can tell it from
 the solve.  A scene whose kernels are not in the cache yet compiles them on its first run,
-which costs 20-45 s on this machine: the free fast's baseline took 119.6 s cold and 77.5 s warm.
+which costs 20-45 s on this machine: the free fast's baseline process took 120.9 s cold and
+77.5 s warm.
 Only a cache miss compiles.  A hit loads the module, which counts nothing here.
 """
 
@@ -47,7 +48,8 @@ _COMPILED = {"s": 0.0, "modules": 0}
 
 
 def compiled() -> dict[str, float]:
-    """This process's compile time (s) and the number of modules it compiled, on cache misses.
+    """This process's compile time (s) and the number of modules it compiled so far, on cache
+    misses (a run's own: the difference over the run).
     In parallel only rank 0 compiles, and the other ranks wait for it (dolfinx's
     ``mpi_jit_decorator``)."""
     return {"jit_compile_s": _COMPILED["s"], "jit_compiled_modules": _COMPILED["modules"]}

@@ -78,6 +78,7 @@ def run_scene(
     converged step in ``<out>.checkpoint`` and, if one of this very run is there, resume from it
     (``fem.checkpoint``)."""
     t_start = time.perf_counter()
+    compiled_before = compiled()  # a process may run several scenes (the tests): count this one's
     project = project_version()  # the code this process runs: read before a long run, not after it
     scene, fid, fid_name = resolve_run(scene, fidelity, petsc)
     # Every input check happens before anything is written.
@@ -283,7 +284,7 @@ def run_scene(
                 "assemble_s": sum(s.assemble_s for s in result.steps),
                 "linear_solve_s": sum(s.solve_s for s in result.steps),
                 # the C build of kernels the cache did not hold (rank 0 builds, the others wait)
-                **{k: comm.allreduce(v, op=MPI.MAX) for k, v in compiled().items()}}
+                **{k: comm.allreduce(v - compiled_before[k], op=MPI.MAX) for k, v in compiled().items()}}
         folder.write_history(rows, units)
         peak_file = None
         # the top of a cycle, or with no final_state.vtu (--no-render) the last step too

@@ -142,3 +142,27 @@ def test_the_compile_counter_counts_a_cache_miss_and_not_a_hit(tmp_path):
     assert after_miss["jit_compile_s"] > before["jit_compile_s"]
     fem.form(form, jit_params=params)  # the same form, now in the cache: a hit
     assert compiled() == after_miss
+
+
+@pytest.mark.slow
+def test_a_run_records_only_the_compiles_it_made(tmp_path, monkeypatch):
+    """Two runs of one scene in one process on an empty cache: the first records its compiles,
+    the second only its own, which are fewer (the first left its kernels in the cache; one form
+    built anew in a process has a new signature), not the first's added to them."""
+    import json
+
+    from dolfinx import jit
+
+    from fem.run import run_scene
+
+    from helpers import ROOT
+
+    _, doc = jit.DOLFINX_DEFAULT_JIT_PARAMETERS["cache_dir"]
+    monkeypatch.setitem(jit.DOLFINX_DEFAULT_JIT_PARAMETERS, "cache_dir", (str(tmp_path / "cache"), doc))
+    walls = []
+    for name in ("cold", "warm"):
+        run_scene(ROOT / "cases" / "tube_neohooke.toml", out=tmp_path / name, quiet=True, fields=False, render=False)
+        walls.append(json.loads((tmp_path / name / "sidecar.json").read_text())["wall_s"])
+    assert walls[0]["jit_compiled_modules"] > 0 and 0.0 < walls[0]["jit_compile_s"] < walls[0]["total_s"]
+    assert walls[1]["jit_compiled_modules"] < walls[0]["jit_compiled_modules"]
+    assert walls[1]["jit_compile_s"] < walls[0]["jit_compile_s"]
