@@ -47,6 +47,10 @@ def run_one(scene: str, fidelity: str, ranks: int, out: Path) -> dict:
     }
 
 
+def _solve_wo_compile(rec: dict) -> float:
+    return rec["solve_s"] - rec.get("jit_compile_solve_s", 0.0)
+
+
 def stability_cost(out: Path) -> list[dict]:
     """results/bench/stability.json: wall and solve time of each STABILITY_SCENES scene without
     and with the tangent's eigenvalues (fem.stability), on 1 rank, and their ratio."""
@@ -67,9 +71,12 @@ def stability_cost(out: Path) -> list[dict]:
             rec[f"eig{n}"] = {"status": side["status"], "steps": side["steps"], "dofs": side["mesh"]["dofs"],
                               "wall_s": round(side["wall_s"]["total_s"], 3),
                               "solve_s": round(side["wall_s"]["solve_s"], 3),
+                              # the solve's own compiles (the eigenvalue forms are built in it)
+                              "jit_compile_solve_s": round(side["wall_s"].get("jit_compile_solve_s", 0.0), 3),
                               "eigen_s": round((side.get("stability") or {}).get("eigen_s", 0.0), 3)}
         if all("solve_s" in rec.get(k, {}) for k in ("eig0", "eig2")):
-            rec["solve_ratio"] = round(rec["eig2"]["solve_s"] / rec["eig0"]["solve_s"], 3)
+            # without compiling: a cold cache would charge the eigenvalue forms' build to the ratio
+            rec["solve_ratio"] = round(_solve_wo_compile(rec["eig2"]) / _solve_wo_compile(rec["eig0"]), 3)
             rec["same_steps"] = rec["eig2"]["steps"] == rec["eig0"]["steps"]
         print(json.dumps(rec), flush=True)
         rows.append(rec)

@@ -162,6 +162,9 @@ def run_scene(
             cp = Checkpoint(checkpoint_folder(final_out), run_identity(scene, fid_name, fid), mech.V, comm)
         saved = cp.load() if cp is not None and cp.exists() else None
         t_setup = time.perf_counter()
+        # forms first built in the solve compile there (the neo-Hookean tube with two stability
+        # eigenvalues on an empty cache: 1.1 s of a 7.0 s solve; make bench's ratio leaves it out)
+        compiled_at_setup = compiled()["jit_compile_s"]
 
         p_history: list[list[float]] = []  # every load's pressure (MPa) at each converged step
         # The state of the largest total applied pressure (the last step of a ramp, the top of a
@@ -284,7 +287,8 @@ def run_scene(
                 "assemble_s": sum(s.assemble_s for s in result.steps),
                 "linear_solve_s": sum(s.solve_s for s in result.steps),
                 # the C build of kernels the cache did not hold (rank 0 builds, the others wait)
-                **{k: comm.allreduce(v - compiled_before[k], op=MPI.MAX) for k, v in compiled().items()}}
+                **{k: comm.allreduce(v - compiled_before[k], op=MPI.MAX) for k, v in compiled().items()},
+                "jit_compile_solve_s": comm.allreduce(compiled()["jit_compile_s"] - compiled_at_setup, op=MPI.MAX)}
         folder.write_history(rows, units)
         peak_file = None
         # the top of a cycle, or with no final_state.vtu (--no-render) the last step too

@@ -53,6 +53,7 @@ from typing import Any
 
 from .pareto_families import FAMILIES, Family, OrderStudy
 from .pareto_qois import crossing, quadratic_at
+from .pareto_records import recorded_rows
 from .richardson import LEVELS, extrapolate, observed_order, richardson, unextrapolated
 from .runner import read_sidecar, run_many
 
@@ -337,6 +338,9 @@ def summary_md(results: list[dict[str, Any]]) -> str:
                       f"{', '.join(f'{d:,}' for d in ref['dofs'])} DOFs): observed order {order}{source}, "
                       f"extrapolated {ref['extrapolated']:.5g}, error estimate ({how}) "
                       f"{100 * ref['error_estimate_rel']:.2f} %.", ""]
+        if res.get("recorded_levels"):
+            lines += [f"Recorded levels (studies/pareto_records.toml): {res['recorded_levels']['why']}"
+                      + ("" if res["recorded_levels"]["used"] else "; not used") + ".", ""]
         for uw in res.get("levels_under_way", []):
             lines += [f"Refine {uw['level']} under way (its checkpoint; `python -m fem progress`):", "", "```",
                       uw["summary"], "```", ""]
@@ -398,7 +402,14 @@ def main(argv: list[str] | None = None) -> int:
         rows = [record(label, rec, fam, read_sidecar(Path(rec.get("folder", folder))))
                 for (label, _, folder, _), rec in zip(made, recs)]
         failed += [f"{family}/{r['label']}: {r['status']}" for r in rows if r["status"] not in ("completed", "stopped")]
+        # an hours-long level with no finished run here: its recorded run, if this invocation's
+        # levels reproduce the record's (studies.pareto_records)
+        recorded, rec_note = recorded_rows(family, fam.key, rows)
+        if recorded:
+            rows += recorded
+            fam = dataclasses.replace(fam, levels=tuple(sorted({*fam.levels, *rec_note["levels"]})))
         res = analyse(family, fam, rows)
+        res["recorded_levels"] = rec_note
         res["levels_under_way"] = levels_under_way(family, fam, args.out)
         (args.out / f"{family}.json").write_text(json.dumps(res, indent=1))
         figure(res, args.out / f"{family}.png")

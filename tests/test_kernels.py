@@ -166,3 +166,5 @@ def test_a_run_records_only_the_compiles_it_made(tmp_path, monkeypatch):
     assert walls[0]["jit_compiled_modules"] > 0 and 0.0 < walls[0]["jit_compile_s"] < walls[0]["total_s"]
     assert walls[1]["jit_compiled_modules"] < walls[0]["jit_compiled_modules"]
     assert walls[1]["jit_compile_s"] < walls[0]["jit_compile_s"]
+    # the solve's share (make bench's stability ratio leaves it out) is part of the run's
+    assert all(0.0 <= w["jit_compile_solve_s"] <= w["jit_compile_s"] for w in walls)

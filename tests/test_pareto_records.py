@@ -1,0 +1,80 @@
+"""The recorded reference levels (studies/pareto_records.py): a level recorded stands in for a
+missing run only while this invocation's levels reproduce the record's; the shipped record
+holds every quantity of its family; and the study, given no run at all, reads the three-level
+references from it."""
+
+import json
+
+import pytest
+
+from studies import pareto, pareto_records
+
+
+def _record(values: tuple[float, float, float]) -> dict[str, dict[int, dict]]:
+    return {"fam": {r: {"made_on": f"c{r}", "dofs": 10 ** (r + 3), "q": v} for r, v in zip((1, 2, 3), values)}}
+
+
+def test_a_record_within_a_tenth_of_its_error_bar_stands_in_for_the_missing_level():
+    """q = 2 + 0.5 h^2 on h = 1, 1/2, 1/3: the recorded reference's GCI is 1.25 |f_inf - f3|
+    relative; refine 1 and 2 of this invocation within a tenth of it let refine 3 in."""
+    rec = _record((2.5, 2.125, 2.0 + 0.5 / 9))
+    gci = pareto_records.recorded_estimate(rec["fam"], "q")
+    assert gci == pytest.approx(1.25 * (0.5 / 9) / 2.0, rel=1e-6)
+    tol = pareto_records.AGREE * gci
+    rows = [{"label": "reference_r1", "q": 2.5 * (1 + 0.9 * tol)}, {"label": "reference_r2", "q": 2.125}]
+    added, note = pareto_records.recorded_rows("fam", "q", rows, rec)
+    assert [r["label"] for r in added] == ["reference_r3"] and added[0]["q"] == rec["fam"][3]["q"]
+    assert note["used"] and note["levels"] == [3] and note["checked"][1] == pytest.approx(0.9 * tol)
+    assert "refine 3 recorded, run on c3" in note["why"]
+
+
+def test_a_level_that_moved_beyond_the_tolerance_makes_the_record_stale():
+    """The same record, refine 1 of this invocation 1.1 tenths of the error bar off: nothing is
+    added, and the reason names the level and its change."""
+    rec = _record((2.5, 2.125, 2.0 + 0.5 / 9))
+    tol = pareto_records.AGREE * pareto_records.recorded_estimate(rec["fam"], "q")
+    rows = [{"label": "reference_r1", "q": 2.5 * (1 - 1.1 * tol)}, {"label": "reference_r2", "q": 2.125}]
+    added, note = pareto_records.recorded_rows("fam", "q", rows, rec)
+    assert added == [] and not note["used"] and note["why"].startswith("stale: refine 1 ")
+    # nothing missing, nothing recorded: no note at all
+    full = rows + [{"label": "reference_r3", "q": 2.05}]
+    assert pareto_records.recorded_rows("fam", "q", full, rec) == ([], None)
+    assert pareto_records.recorded_rows("other", "q", rows, rec) == ([], None)
+
+
+def test_the_shipped_record_holds_every_quantity_of_its_families():
+    """Each recorded family is one of the study's, each level a reference level it can have,
+    with DOFs growing and every quantity its readers give (a misspelt key would drop it)."""
+    records = pareto_records.load_records()
+    assert set(records) == {"bending_free", "bending_block"}
+    for family, levels in records.items():
+        fam = pareto.FAMILIES[family]
+        assert set(levels) <= {*fam.levels, *fam.extra_levels}
+        dofs = [levels[lv]["dofs"] for lv in sorted(levels)]
+        assert dofs == sorted(dofs) and len(set(dofs)) == len(dofs)
+        for lv, row in levels.items():
+            assert set(fam.qois([])) <= set(row), f"{family} r{lv}"
+            assert all(isinstance(row[q], float) for q in fam.qois([])) and row["made_on"]
+
+
+def test_a_level_is_named_by_its_refinement(tmp_path):
+    bad = tmp_path / "r.toml"
+    bad.write_text('[bending_free.level3]\ndofs = 1\n')
+    with pytest.raises(ValueError, match=r"\[bending_free.level3\]"):
+        pareto_records.load_records(bad)
+
+
+def test_the_study_with_no_run_reads_the_three_level_references_from_the_record(tmp_path):
+    """``--skip-reference --points none``: nothing runs, and the free family's reference is the
+    record's three levels (docs/fidelity.md: p180 = 115.98 kPa, order 3.18, GCI 0.42 %), marked
+    unchecked; the summary says so."""
+    assert pareto.main(["--out", str(tmp_path), "--only", "bending_free", "--skip-reference",
+                        "--points", "none"]) == 0
+    res = json.loads((tmp_path / "bending_free.json").read_text())
+    ref = res["reference"]
+    assert ref["levels"] == [1, 2, 3] and ref["dofs"] == [10449, 74343, 240933]
+    assert ref["extrapolated"] == pytest.approx(115.98, abs=0.005)
+    assert ref["observed_order"] == pytest.approx(3.18, abs=0.005)
+    assert ref["error_estimate_rel"] == pytest.approx(0.0042, abs=5e-5)
+    assert res["recorded_levels"]["used"] and res["recorded_levels"]["checked"] == {}
+    assert "not checked" in (tmp_path / "summary.md").read_text()
