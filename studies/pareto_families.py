@@ -218,6 +218,13 @@ MODEL_B_WHY = ("refine = 3 of the 16 mm grid is some 4.5e5 P2 DOFs, as Model A's
                "Model A: not run")
 
 
+CUFF_WHY = ("refine = 3 (170,733 DOFs) is this family's extra level (--levels 1 2 3, resumable from its checkpoint), "
+            "read wherever it has finished, and recorded (studies/pareto_records.toml, its run on a35b1fe, used while "
+            "refine 1 and 2 reproduce the record's).  Run again on 9091545 it failed 7 attempts of its first step of "
+            "0.1 of the cycle (its refine 1 and 2 failed 9 and 11 in all) and took 0.46 h for 7 steps to 1.2 mmHg "
+            "at 11.6 s per Newton iteration, some 2.4 h more by its pace: stopped")
+
+
 def _cuff_ladder(baseline_mm: float, big_mm: tuple[int, ...], presets: tuple[str, ...]) -> tuple[Point, ...]:
     """A cuff family's ladder: ``baseline`` (the cycle's 44 steps at ``baseline_mm``, q2, the scene's
     own solver), its own ``presets``, and the big steps with the new solver at each of
@@ -261,7 +268,8 @@ FAMILIES: dict[str, Family] = {
         case="cases/cuff/base_cycle.toml", key="inflation_mm_at_120mmHg", qois=cuff_qois,
         grid={"mesh_size_mm": 8.0, **P2Q4, **CUFF_BIG_STEPS}, overlay=CUFF_STOP,
         ladder=_cuff_ladder(4.0, (8, 6, 4), ("fast", "accurate")),
-        reference_solver={"rtol": 1e-9}, targets=CUFF_TARGETS),
+        reference_solver={"rtol": 1e-9}, levels=(1, 2), extra_levels=(3,), why_levels=CUFF_WHY,
+        targets=CUFF_TARGETS),
     # One inner chamber of the row (the reduced model of Model B): the cuff chamber's grid and
     # ladder, three levels (refine 3 is 189,219 DOFs: 55 min on 2 ranks from the first step of 0.1,
     # half of it that step's failed attempts); its scenes run the coarse preset (8 mm, the cycle's

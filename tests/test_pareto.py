@@ -127,7 +127,8 @@ def test_refine_out_of_range_is_one_line_naming_the_field(tmp_path):
 def test_overlay_is_a_loadable_scene_with_the_point_fidelity(tmp_path):
     from scenes import load_scene
 
-    fam = pareto.FAMILIES["cuff_chamber"]
+    # its refine 3 is an extra level (run by --levels 1 2 3), here with the others
+    fam = dataclasses.replace(pareto.FAMILIES["cuff_chamber"], levels=(1, 2, 3))
     jobs = pareto.jobs("cuff_chamber", fam, tmp_path)
     labels = [j[0] for j in jobs]
     assert labels[:3] == ["reference_r1", "reference_r2", "reference_r3"] and "baseline" in labels
