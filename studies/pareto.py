@@ -405,12 +405,14 @@ def main(argv: list[str] | None = None) -> int:
         # an hours-long level with no finished run here: its recorded run, if this invocation's
         # levels reproduce the record's (studies.pareto_records)
         recorded, rec_note = recorded_rows(family, fam.key, rows)
+        # a level read from the record may still be under way here (its run cut off): reported
+        under_way = levels_under_way(family, fam, args.out)
         if recorded:
             rows += recorded
             fam = dataclasses.replace(fam, levels=tuple(sorted({*fam.levels, *rec_note["levels"]})))
         res = analyse(family, fam, rows)
         res["recorded_levels"] = rec_note
-        res["levels_under_way"] = levels_under_way(family, fam, args.out)
+        res["levels_under_way"] = under_way
         (args.out / f"{family}.json").write_text(json.dumps(res, indent=1))
         figure(res, args.out / f"{family}.png")
         print(f"wrote {args.out / (family + '.json')}, {family}.png", flush=True)

@@ -86,3 +86,28 @@ def test_the_study_with_no_run_reads_the_three_level_references_from_the_record(
     assert ref["error_estimate_rel"] == pytest.approx(0.0042, abs=5e-5)
     assert res["recorded_levels"]["used"] and res["recorded_levels"]["checked"] == {}
     assert "not checked" in (tmp_path / "summary.md").read_text()
+
+
+def test_a_recorded_level_still_under_way_here_is_reported(tmp_path, monkeypatch):
+    """The record stands in for refine 3, and the checkpoint of a refine 3 cut off in this folder
+    is still reported under way (the record does not hide a run that can be resumed)."""
+    import dataclasses as dc
+
+    from fem.checkpoint import checkpoint_folder
+
+    @dc.dataclass
+    class Progress:
+        steps: int = 7
+
+        def summary(self) -> str:
+            return "7 steps"
+
+    folder = tmp_path / "runs" / "bending_free" / "reference_r3"
+    checkpoint_folder(folder).mkdir(parents=True)
+    (checkpoint_folder(folder) / "state.npz").write_bytes(b"")
+    monkeypatch.setattr("fem.progress.read_progress", lambda f: Progress())
+    assert pareto.main(["--out", str(tmp_path), "--only", "bending_free", "--skip-reference",
+                        "--points", "none"]) == 0
+    res = json.loads((tmp_path / "bending_free.json").read_text())
+    assert res["reference"]["levels"] == [1, 2, 3] and res["recorded_levels"]["used"]
+    assert [u["level"] for u in res["levels_under_way"]] == [3] and res["levels_under_way"][0]["steps"] == 7
