@@ -71,11 +71,11 @@ def stability_cost(out: Path) -> list[dict]:
             rec[f"eig{n}"] = {"status": side["status"], "steps": side["steps"], "dofs": side["mesh"]["dofs"],
                               "wall_s": round(side["wall_s"]["total_s"], 3),
                               "solve_s": round(side["wall_s"]["solve_s"], 3),
-                              # the solve's own compiles (the eigenvalue forms are built in it)
+                              # the compiles of forms first built in the solve (fem.run)
                               "jit_compile_solve_s": round(side["wall_s"].get("jit_compile_solve_s", 0.0), 3),
                               "eigen_s": round((side.get("stability") or {}).get("eigen_s", 0.0), 3)}
         if all("solve_s" in rec.get(k, {}) for k in ("eig0", "eig2")):
-            # without compiling: a cold cache would charge the eigenvalue forms' build to the ratio
+            # without compiling: on a cold cache the solve's own compiles would enter the ratio
             rec["solve_ratio"] = round(_solve_wo_compile(rec["eig2"]) / _solve_wo_compile(rec["eig0"]), 3)
             rec["same_steps"] = rec["eig2"]["steps"] == rec["eig0"]["steps"]
         print(json.dumps(rec), flush=True)

@@ -162,8 +162,9 @@ def run_scene(
             cp = Checkpoint(checkpoint_folder(final_out), run_identity(scene, fid_name, fid), mech.V, comm)
         saved = cp.load() if cp is not None and cp.exists() else None
         t_setup = time.perf_counter()
-        # forms first built in the solve compile there (the neo-Hookean tube with two stability
-        # eigenvalues on an empty cache: 1.1 s of a 7.0 s solve; make bench's ratio leaves it out)
+        # forms first built in the solve would compile there, and make bench's ratio leaves that out
+        # (the neo-Hookean tube with two stability eigenvalues on an empty cache: 0.0 s of its 6.5 s
+        # of compiling, the forms all built in the set-up and after the solve)
         compiled_at_setup = compiled()["jit_compile_s"]
 
         p_history: list[list[float]] = []  # every load's pressure (MPa) at each converged step
@@ -258,6 +259,7 @@ def run_scene(
                           stabilization=mech.stabilization, checkpoint=save_checkpoint if cp else None,
                           resume=resume if saved else None)
         t_solve = time.perf_counter()
+        compiled_in_solve = compiled()["jit_compile_s"] - compiled_at_setup
         # only the model's own tangent can stop its Newton solve (the antisymmetric modes are
         # outside the half model's space)
         own = monitors.get(EIGENVALUE_COLUMN)
@@ -288,7 +290,7 @@ def run_scene(
                 "linear_solve_s": sum(s.solve_s for s in result.steps),
                 # the C build of kernels the cache did not hold (rank 0 builds, the others wait)
                 **{k: comm.allreduce(v - compiled_before[k], op=MPI.MAX) for k, v in compiled().items()},
-                "jit_compile_solve_s": comm.allreduce(compiled()["jit_compile_s"] - compiled_at_setup, op=MPI.MAX)}
+                "jit_compile_solve_s": comm.allreduce(compiled_in_solve, op=MPI.MAX)}
         folder.write_history(rows, units)
         peak_file = None
         # the top of a cycle, or with no final_state.vtu (--no-render) the last step too

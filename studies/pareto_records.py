@@ -78,5 +78,5 @@ def recorded_rows(family: str, key: str, rows: list[dict[str, Any]],
     why += (f"refine {', '.join(map(str, checked))} of this invocation agree with the record's to "
             f"{100 * max(map(abs, checked.values())):.4f} % (at most {100 * tol:.4f} %)" if checked
             else "not checked: no level of the family ran in this invocation")
-    recorded = [{"label": f"reference_r{lv}", "status": "recorded", "recorded": True, **levels[lv]} for lv in missing]
+    recorded = [{"label": f"reference_r{lv}", "status": "recorded", **levels[lv]} for lv in missing]
     return recorded, {**note, "used": True, "why": why}
