@@ -127,9 +127,11 @@ scaling-large: setup
 
 # The speed-accuracy trade per scene family: a converged reference (three nested refinements through
 # the thin layers, Richardson) and a ladder of fidelities against it, wall time and error:
-# results/pareto/<family>.json, <family>.png, summary.md (docs/fidelity.md).
+# results/pareto/<family>.json, <family>.png, summary.md (docs/fidelity.md); then the block force's
+# error by parts of the grid, whose three levels show no order: bending_block_parts.json, .md.
 pareto: setup
 	$(PYTHON) -m studies.pareto --np $(NP)
+	$(PYTHON) -m studies.term_orders --np $(NP) --family bending_block
 
 # The bending scenes' fast preset (the graded grid and the solver now) against the fast before it
 # (its ungraded grid and solver), on all twelve bending cases in one invocation:

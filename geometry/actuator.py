@@ -28,6 +28,14 @@ zones").  ``root_zone_mm`` and ``tip_zone_mm`` cut the first and the
 last millimetres of the bending segment into their own boxes, meshed along the axis at
 ``zone_size_factor`` x mesh_size instead of ``axial_size_factor`` x mesh_size; ``refine`` divides
 them too, so the graded grids stay nested.
+
+Refining one part of the grid.  ``refine_parts`` multiplies the divisions of one part alone, so
+that each part's share of the discretization error can be measured at its own nested levels
+(studies/term_orders.py): "axial" (the axial intervals outside the graded zones), "zones" (the
+zones' axial intervals), "layers" (the section's thin layers through their thickness: the SCL,
+the fiber layers and the inner walls) and "spans" (the section's other intervals: the outer walls
+and the width of the channel's walls).  ``{"layers": 2}`` splits every thin layer in two through
+its thickness and leaves every other interval as it is.
 """
 
 from __future__ import annotations
@@ -38,12 +46,16 @@ from .errors import require
 from .gmsh_io import TagNames, Tags, register
 from .grid import fragment_boxes, outer_faces, physical_groups, transfinite
 
+# the parts of the grid ``refine_parts`` refines alone (the module's docstring)
+PARTS = ("axial", "zones", "layers", "spans")
+
 
 def validate_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16.0, length_mm: float = 60.0,
                       cap_mm: float = 10.0, scl_thickness_mm: float = 1.0, fiber_layer_mm: float = 0.2,
                       fixation_mm: float = 0.0, cube_mm: float = 0.0,
                       half: bool = True, axial_size_factor: float = 2.5, root_zone_mm: float = 0.0,
-                      tip_zone_mm: float = 0.0, zone_size_factor: float = 1.0) -> None:
+                      tip_zone_mm: float = 0.0, zone_size_factor: float = 1.0,
+                      refine_parts: dict[str, int] | None = None) -> None:
     for name, v in (("root_zone_mm", root_zone_mm), ("tip_zone_mm", tip_zone_mm),
                     ("zone_size_factor", zone_size_factor),
                     ("wc_mm", wc_mm), ("wf_mm", wf_mm), ("wo_mm", wo_mm), ("length_mm", length_mm),
@@ -71,6 +83,12 @@ def validate_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float =
             f"geometry.root_zone_mm + tip_zone_mm = {root_zone_mm + tip_zone_mm} must be below length_mm = {length_mm}")
     require(0 < zone_size_factor <= axial_size_factor,
             f"geometry.zone_size_factor = {zone_size_factor} must be in (0, axial_size_factor = {axial_size_factor}]")
+    require(isinstance(refine_parts, dict) or refine_parts is None,
+            f"geometry.refine_parts = {refine_parts!r} must be a table of part = times")
+    for part, times in (refine_parts or {}).items():
+        require(part in PARTS, f"geometry.refine_parts.{part}: no such part (one of {', '.join(PARTS)})")
+        require(isinstance(times, int) and not isinstance(times, bool) and times >= 1,
+                f"geometry.refine_parts.{part} = {times!r} must be an integer >= 1")
 
 
 def region_of(y: float, z: float, tip: bool, wc: float, wf: float, wo: float, ts: float, tf: float) -> str:
@@ -95,7 +113,7 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
                    fixation_mm: float = 0.0, cube_mm: float = 0.0,
                    half: bool = True, axial_size_factor: float = 2.5, root_zone_mm: float = 0.0,
                    tip_zone_mm: float = 0.0, zone_size_factor: float = 1.0, mesh_size_mm: float = 1.0,
-                   refine: int = 1) -> Tags:
+                   refine: int = 1, refine_parts: dict[str, int] | None = None) -> Tags:
     """Boxes of the cross-section grid x {fixation, bending segment, tip, cube}, fragmented and tagged.
 
     Along x: the fixation segment [-fixation_mm, 0] (same section, clamped on its outer surface by
@@ -139,8 +157,27 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
         root = root_zone_mm > 0 and x0 >= -tol and x1 <= root_zone_mm + tol
         return root or (tip_zone_mm > 0 and x0 >= L - tip_zone_mm - tol and x1 <= L + tol)
 
-    n_cells = transfinite(lambda dx, dy, dz, box: (dx, h_zone if in_zone(box) else h_axial) if dx > max(dy, dz)
-                          else (max(dy, dz), h_cross), refine)
+    # the section's thin layers, as (lo, hi) intervals of y and of z: the SCL, the fiber layers and
+    # the inner walls (the intervals between the fiber wall's inner face and the channel)
+    y_in, y_out = (yc - wf_mm / 2, yc - wf_mm / 2 + fiber_layer_mm), (yc + wf_mm / 2 - fiber_layer_mm, yc + wf_mm / 2)
+    layers_y = [(0.0, scl_thickness_mm), y_in, (y_in[1], yc - wc_mm / 2), (yc + wc_mm / 2, y_out[0]), y_out]
+    layers_z = [(wc_mm / 2, wf_mm / 2 - fiber_layer_mm), (wf_mm / 2 - fiber_layer_mm, wf_mm / 2)]
+    layers_z += [] if half else [(-b, -a) for a, b in layers_z]
+    times = {part: 1 for part in PARTS} | (refine_parts or {})
+
+    def part_of(dx: float, dy: float, dz: float, box) -> str:
+        if dx > max(dy, dz):
+            return "zones" if in_zone(box) else "axial"
+        lo, hi, layers = (box[1], box[4], layers_y) if dy > dz else (box[2], box[5], layers_z)
+        return "layers" if any(abs(lo - a) < tol and abs(hi - b) < tol for a, b in layers) else "spans"
+
+    def division(dx: float, dy: float, dz: float, box) -> tuple[float, float, int]:
+        t = times[part_of(dx, dy, dz, box)]
+        if dx > max(dy, dz):
+            return (dx, h_zone if in_zone(box) else h_axial, t)
+        return (max(dy, dz), h_cross, t)
+
+    n_cells = transfinite(division, refine)
 
     facets: dict[str, list[int]] = {k: [] for k in ("cavity", "base", "tip", "bottom", "tip_bottom", "top", "side",
                                                      "sym", "fixation")}

@@ -136,7 +136,8 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
     volumes = fragment_boxes(cells)
 
     # Structured divisions: in-plane curves by the mesh size, through-thickness ones by
-    # thickness_size_mm (default: one element through each layer, P2 carries the bending).
+    # thickness_size_mm, each interval floor(L / h) + 1 elements (geometry.grid.divisions): the
+    # default 3 mm gives the 1 mm top layer one element and the 3 mm layers two; P2 carries the bending.
     n_cells = transfinite(lambda dx, dy, dz, _box: (dz, thickness_size_mm) if dz >= max(dx, dy)
                           else (max(dx, dy), mesh_size_mm), refine)
 

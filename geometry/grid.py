@@ -28,19 +28,30 @@ def fragment_boxes(cells: Iterable[tuple[str, Box]]) -> dict[str, list[int]]:
     return volumes
 
 
-def transfinite(division: Callable[[float, float, float, Box], tuple[float, float]], refine: int = 1) -> int:
+def divisions(length_mm: float, size_mm: float) -> int:
+    """Elements of a grid interval at target size h: floor(L / h) + 1, each strictly shorter than
+    h, so an interval of exactly k h gets k + 1 (a 1 mm zone at h = 1 mm two, an 8 mm span at
+    4 mm three).  Every grid measured here was built so: the rule was ceil(L / h) on Gmsh's
+    bounding boxes, which Gmsh 4.8 pads by 1e-7 mm on each side, so the exact multiples rounded
+    up.  Written out, it no longer depends on that padding (``length_mm`` may carry it: the
+    1e-6 tolerance keeps an exact multiple at k + 1 and the padding below it)."""
+    return int(math.floor(length_mm / size_mm + 1e-6)) + 1
+
+
+def transfinite(division: Callable[[float, float, float, Box], tuple[float, ...]], refine: int = 1) -> int:
     """Every curve is one grid interval along one axis: ``division(dx, dy, dz, box)`` of its
     extents and bounding box (a volume's box when counting its cells) gives (length, target
-    size); the curve gets refine * ceil(length / size) elements, so ``refine`` = 2, 3, ... are
-    nested uniform refinements of the refine = 1 grid that divide the thin layers too (a smaller
-    size alone leaves a layer thinner than it one element).  Returns the number of tetrahedra
+    size) or (length, target size, times); the curve gets refine * times * divisions(length, size)
+    elements, so ``refine`` = 2, 3, ... are nested uniform refinements of the refine = 1 grid that
+    divide the thin layers too (a smaller size alone leaves a layer thinner than it one element),
+    and ``times`` refines one part of the grid alone, nested too.  Returns the number of tetrahedra
     the 3D mesh will have (six per hexahedron: every volume is a grid box whose three edge
     directions are divided the same way), known before meshing."""
     import gmsh
 
     def n(dx: float, dy: float, dz: float, box: Box) -> int:
-        length, h = division(dx, dy, dz, box)
-        return refine * max(1, math.ceil(length / h - 1e-9))
+        length, h, *times = division(dx, dy, dz, box)
+        return refine * (int(times[0]) if times else 1) * divisions(length, h)
 
     for _, c in gmsh.model.getEntities(1):
         box = gmsh.model.getBoundingBox(1, c)

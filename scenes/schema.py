@@ -48,7 +48,7 @@ def positive(where: str, v: float) -> None:
 # Sections
 # --------------------------------------------------------------------------------------
 # the geometry keys a fidelity may set for itself (Fidelity.mesh)
-MESH_KEYS = ("axial_size_factor", "root_zone_mm", "tip_zone_mm", "zone_size_factor")
+MESH_KEYS = ("axial_size_factor", "root_zone_mm", "tip_zone_mm", "zone_size_factor", "refine_parts")
 
 
 @dataclass(frozen=True)
@@ -75,9 +75,10 @@ class Fidelity:
     # degree 2 is then the 27-node Lagrange Q2, with Gauss-Jacobi quadrature (positive weights).
     cell: str = "tetrahedron"
     # Meshing keys of a structured builder's geometry that this fidelity sets for itself
-    # (MESH_KEYS: the actuator's axial_size_factor and its graded zones root_zone_mm, tip_zone_mm,
-    # zone_size_factor), e.g. mesh = { root_zone_mm = 1.0, tip_zone_mm = 1.0 }: one preset can
-    # grade the axis without changing another's grid (docs/fidelity.md, "Graded zones").
+    # (MESH_KEYS: the actuator's axial_size_factor, its graded zones root_zone_mm, tip_zone_mm,
+    # zone_size_factor, and refine_parts, one part of the grid divided alone), e.g.
+    # mesh = { root_zone_mm = 1.0, tip_zone_mm = 1.0 }: one preset can grade the axis without
+    # changing another's grid (docs/fidelity.md, "Graded zones").
     mesh: dict[str, Any] = field(default_factory=dict)
 
     def check(self, where: str) -> None:
@@ -85,6 +86,11 @@ class Fidelity:
         for key, v in self.mesh.items():
             if key not in MESH_KEYS:
                 fail(f"{where}.mesh.{key}", f"not a meshing key (expected one of {', '.join(MESH_KEYS)})")
+            if key == "refine_parts":  # part = times (the builder checks the parts' names)
+                if not isinstance(v, dict) or not all(isinstance(t, int) and not isinstance(t, bool) and 1 <= t <= 8
+                                                      for t in v.values()):
+                    fail(f"{where}.mesh.{key}", f"{v!r} must be a table of part = integer times in 1..8")
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 fail(f"{where}.mesh.{key}", f"{v!r} is not a finite number")
         if isinstance(self.refine, bool) or not isinstance(self.refine, int) or not 1 <= self.refine <= 8:
@@ -434,7 +440,9 @@ class Scene:
     def mesh_geometry(self, fid: Fidelity) -> dict[str, Any]:
         """The builder's dimensions for meshing at ``fid``: the geometry, with the meshing keys
         the fidelity sets for itself (``Fidelity.mesh``)."""
-        return {**self.geometry, **{k: float(v) for k, v in fid.mesh.items()}} if fid.mesh else self.geometry
+        # the numbers as floats; refine_parts, a table of part = times, as it is
+        mesh = {k: v if isinstance(v, dict) else float(v) for k, v in fid.mesh.items()}
+        return {**self.geometry, **mesh} if fid.mesh else self.geometry
 
     def fidelity(self, name: str | None) -> Fidelity:
         key = name or self.default_fidelity

@@ -180,7 +180,8 @@ def record(label: str, rec: dict[str, Any], fam: Family, side: dict[str, Any] | 
                            for k in ("rtol", "jacobian_reuse_ratio", "easy_iterations")},
                    # the axial grid the point meshed (the geometry with the fidelity's own mesh keys)
                    grid={k: side.get("geometry", {}).get(k)
-                         for k in ("axial_size_factor", "root_zone_mm", "tip_zone_mm", "zone_size_factor")},
+                         for k in ("axial_size_factor", "root_zone_mm", "tip_zone_mm", "zone_size_factor",
+                                   "refine_parts")},
                    peak_memory_MiB=round(side.get("memory", {}).get("peak_rss_MiB_sum", 0.0), 1),
                    failed_steps=side.get("failed_steps"))
     return row
@@ -261,10 +262,32 @@ def check_targets(fam: Family, points: list[dict[str, Any]]) -> list[dict[str, A
     return out
 
 
-def analyse(family: str, fam: Family, rows: list[dict[str, Any]]) -> dict[str, Any]:
+def by_parts_reference(plain: dict[str, Any], parts: dict[str, Any] | None) -> dict[str, Any]:
+    """The reference of one quantity: its levels' (``plain``), or, where three levels show no
+    order and ``studies.term_orders`` took the error apart by parts of the grid (``parts``, that
+    quantity's analysis), the parts' limit and error estimate, the levels' own kept as ``plain``."""
+    if plain.get("observed_order") is not None or len(plain.get("values", [])) < 3 or not parts \
+            or "extrapolated" not in parts:
+        return plain
+    orders = {k: t["observed_order"] for k, t in parts["parts"].items()}
+    return {**{k: plain[k] for k in ("levels", "values", "dofs") if k in plain}, "observed_order": None,
+            "extrapolated": parts["extrapolated"], "error_estimate": parts["error_estimate"],
+            "error_estimate_rel": parts["error_estimate_rel"], "finest_error_rel": abs(parts["finest_error_rel"]),
+            "from_parts": True, "part_orders": orders, "mixed_rel_at_3": parts["mixed"]["3"]["mixed_rel"],
+            "note": "no order on the levels: the parts of the grid refined alone (studies/term_orders.py)",
+            "plain": plain}
+
+
+def analyse(family: str, fam: Family, rows: list[dict[str, Any]], by_parts: dict[str, Any] | None = None
+            ) -> dict[str, Any]:
+    """The family's references, errors, front and targets from its run rows; ``by_parts``: its
+    error by parts of the grid (``<family>_parts.json``), the reference of a quantity whose
+    levels show no order."""
+    parts = (by_parts or {}).get("quantities", {})
     result: dict[str, Any] = {"family": family, "case": fam.case, "key": fam.key, "levels": list(fam.levels)}
-    result["reference"] = _reference(fam, rows, fam.key)
-    result["other_quantities"] = {q: _reference(fam, rows, q) for q in fam.qois([]) if q != fam.key}
+    result["reference"] = by_parts_reference(_reference(fam, rows, fam.key), parts.get(fam.key))
+    result["other_quantities"] = {q: by_parts_reference(_reference(fam, rows, q), parts.get(q))
+                                  for q in fam.qois([]) if q != fam.key}
     f_inf = result["reference"].get("extrapolated")
     ladder = [r for r in rows if not r["label"].startswith(("order_", "cross_"))]
     for r in ladder:
@@ -332,12 +355,21 @@ def summary_md(results: list[dict[str, Any]]) -> str:
             order = f"{ref['observed_order']:.2f}" if ref.get("observed_order") else "none"
             levels = ", ".join(str(r) for r in ref["levels"])
             how = (f"GCI, safety factor {ref['safety_factor']:g}" if "safety_factor" in ref
+                   else "by parts of the grid: their GCIs and the mixed terms at refine 3" if ref.get("from_parts")
                    else f"the change between the last two levels, a lower bound: {ref.get('note', 'no order')}")
             source = f" (order from {ref['order_from']})" if ref.get("order_from") else ""
             lines += [f"Reference (refine {levels}: {', '.join(f'{v:.5g}' for v in ref['values'])} at "
                       f"{', '.join(f'{d:,}' for d in ref['dofs'])} DOFs): observed order {order}{source}, "
                       f"extrapolated {ref['extrapolated']:.5g}, error estimate ({how}) "
                       f"{100 * ref['error_estimate_rel']:.2f} %.", ""]
+        parts = (res.get("by_parts") or {}).get("quantities", {}).get(res["key"], {})
+        if "extrapolated" in parts:
+            orders = ", ".join(f"{k} {_fmt_order(t['observed_order'])}" for k, t in parts["parts"].items())
+            lines += [f"By parts of the grid ({res['family']}_parts.md, `python -m studies.term_orders`; the "
+                      "reference where the levels show no order): extrapolated "
+                      f"{parts['extrapolated']:.5g}, error estimate {100 * parts['error_estimate_rel']:.2f} % (the "
+                      f"parts' orders: {orders}; the mixed terms at refine 3 "
+                      f"{100 * parts['mixed']['3']['mixed_rel']:+.3f} %).", ""]
         if res.get("recorded_levels"):
             lines += [f"Recorded levels (studies/pareto_records.toml): {res['recorded_levels']['why']}"
                       + ("" if res["recorded_levels"]["used"] else "; not used") + ".", ""]
@@ -369,6 +401,19 @@ def summary_md(results: list[dict[str, Any]]) -> str:
                          f"{p.get('median_newton_per_step', '-')} | {err} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def write_summary(out: Path) -> None:
+    """summary.md of every family analysed into ``out``, not only this invocation's (--only), each
+    with its error by parts where ``studies.term_orders`` wrote one (``<family>_parts.json``)."""
+    results = []
+    for f in FAMILIES:
+        if (out / f"{f}.json").exists():
+            res = json.loads((out / f"{f}.json").read_text())
+            if (out / f"{f}_parts.json").exists():
+                res["by_parts"] = json.loads((out / f"{f}_parts.json").read_text())
+            results.append(res)
+    (out / "summary.md").write_text(summary_md(results))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -410,15 +455,14 @@ def main(argv: list[str] | None = None) -> int:
         if recorded:
             rows += recorded
             fam = dataclasses.replace(fam, levels=tuple(sorted({*fam.levels, *rec_note["levels"]})))
-        res = analyse(family, fam, rows)
+        parts_json = args.out / f"{family}_parts.json"  # an earlier studies.term_orders of the family
+        res = analyse(family, fam, rows, json.loads(parts_json.read_text()) if parts_json.is_file() else None)
         res["recorded_levels"] = rec_note
         res["levels_under_way"] = under_way
         (args.out / f"{family}.json").write_text(json.dumps(res, indent=1))
         figure(res, args.out / f"{family}.png")
         print(f"wrote {args.out / (family + '.json')}, {family}.png", flush=True)
-    # every family analysed into this folder, not only this invocation's (--only)
-    results = [json.loads((args.out / f"{f}.json").read_text()) for f in FAMILIES if (args.out / f"{f}.json").exists()]
-    (args.out / "summary.md").write_text(summary_md(results))
+    write_summary(args.out)
     for f in failed:
         print(f"error: {f}", file=sys.stderr)
     print(f"wrote {args.out / 'summary.md'}")

@@ -155,8 +155,9 @@ def _bending_ladder(solver: dict[str, Any]) -> tuple[Point, ...]:
 
 # The uniform grid of the first bending references (4 mm across, 8 mm along, no zones), and the
 # graded grid of the references now: 6 mm across, 12 mm along the middle, the first and the last
-# 1 mm of the bending segment (the clamp's and the stiff tip's singular planes) in one element
-# along the axis, so refine = 2, 3 make them 0.5 and 0.33 mm there (10,449 / 74,343 / 240,933 DOFs).
+# 1 mm of the bending segment (the clamp's and the stiff tip's singular planes) in two elements
+# along the axis (geometry.grid.divisions: an interval of exactly k sizes gets k + 1), so refine =
+# 1, 2, 3 make them 0.5, 0.25 and 0.17 mm there (10,449 / 74,343 / 240,933 DOFs).
 BENDING_GRID = {"mesh_size_mm": 4.0, **P2Q4, **REFERENCE_STEPS}
 GRADED_ZONES = {"root_zone_mm": 1.0, "tip_zone_mm": 1.0, "zone_size_factor": 1.0 / 6.0, "axial_size_factor": 2.0}
 GRADED_GRID = {"mesh_size_mm": 6.0, **P2Q4, **REFERENCE_STEPS, "mesh": GRADED_ZONES}
@@ -173,8 +174,10 @@ BLOCK_WHY = ("refine = 3 of the graded grid is 265,683 DOFs with the block: 222 
              "from its record (studies/pareto_records.toml) while refine 1 and 2 reproduce the record's.  "
              "It gave 1.1153 N at 75 kPa: the force fell 0.10 % from refine 1 to 2 and 0.37 % from 2 to 3, no "
              "order, 0.33 % below this two-level limit and outside its bar; the deflection converged at 1.41 to "
-             "5.3055 mm, inside this bar (docs/fidelity.md).  The 10 mm segment on the same grid observes the "
-             "order at refine 1, 2, 3; GAMG does not converge on the actuator (results/scaling)")
+             "5.3055 mm, inside this bar.  The force's error by parts of the grid (studies/term_orders.py, each "
+             "part refined alone): 1.1061 N, estimate 1.31 %, the thin layers and the axial intervals at order "
+             "0.95 and 0.90 against the spans' 3.3 (docs/fidelity.md).  The 10 mm segment on the same grid "
+             "observes the order at refine 1, 2, 3; GAMG does not converge on the actuator (results/scaling)")
 # The block references' first step: the free actuator's refine 3 failed its first step of 0.01
 # and took 0.005 (BENDING_WHY); at refine 3 a failed attempt costs some 10 factorizations of 45 s.
 BLOCK_REFERENCE_START = {"dt_initial": 0.005}
@@ -191,7 +194,7 @@ SHORT = OrderStudy(
     grid=BENDING_GRID)
 SHORT_HEX = dataclasses.replace(SHORT, name="bending_short_segment_hex", fidelity=HEX)
 # The order study of the bending references now: the same segment on the graded grid (its 1 mm
-# zones at the clamp and at the tip junction, one element along the axis at refine 1).  The whole
+# zones at the clamp and at the tip junction, two elements along the axis at refine 1).  The whole
 # actuator on that grid at refine 3 is 240,933 DOFs at 45 s per factorization, and its path to
 # 20 kPa took 119 Newton iterations at refine 2: some 1.6 h.
 SHORT_GRADED = dataclasses.replace(SHORT, name="bending_short_segment_graded", grid=GRADED_GRID)

@@ -105,3 +105,75 @@ def test_mesh_size_too_small_is_refused_before_meshing():
     meshes (the check sits between the CAD model and mesh generation)."""
     with pytest.raises(GeometryError, match=r"fidelity.mesh_size_mm = 0.03: about .* cells, .* GiB for Gmsh"):
         create_mesh("actuator", {"fiber_layer_mm": 0.5}, 0.03, 2)
+
+
+def _grid_nodes(name: str, dims: dict, h: float, **kw) -> tuple[int, int, set]:
+    """(cells counted before meshing, cells meshed, node coordinates rounded to 1e-6 mm)."""
+    from geometry.gmsh_io import gmsh_session, mesh_options
+
+    b = builder(name)
+    with gmsh_session(name) as gmsh:
+        tags = b.build(**dims, mesh_size_mm=h, **kw)
+        mesh_options(gmsh, h, 1)
+        gmsh.model.mesh.generate(3)
+        n = sum(len(gmsh.model.mesh.getElements(3, v)[1][0]) for _, v in gmsh.model.getEntities(3))
+        xyz = gmsh.model.mesh.getNodes()[1].reshape(-1, 3)
+    return tags.cells_expected, n, {tuple(p) for p in (xyz * 1e6).round().astype(int).tolist()}
+
+
+# the graded grid of the bending references (studies/pareto_families.py: GRADED_GRID) on a 10 mm segment
+GRADED_SEGMENT = {"length_mm": 10.0, "cube_mm": 5.0, "root_zone_mm": 1.0, "tip_zone_mm": 1.0,
+                  "zone_size_factor": 1.0 / 6.0, "axial_size_factor": 2.0}
+
+
+def test_refine_parts_are_nested_and_make_refine_2_together():
+    """Each part refined alone (geometry/actuator.py: refine_parts) is a nested refinement of the
+    refine = 1 grid (its nodes keep every refine = 1 node), counted before meshing as meshed, and
+    lies strictly between refine 1 and 2; all four parts doubled are refine = 2, node for node."""
+    from geometry.actuator import PARTS
+
+    c1, n1, nodes1 = _grid_nodes("actuator", GRADED_SEGMENT, 6.0)
+    c2, n2, nodes2 = _grid_nodes("actuator", GRADED_SEGMENT, 6.0, refine=2)
+    assert c1 == n1 and c2 == n2
+    for part in PARTS:
+        c, n, nodes = _grid_nodes("actuator", GRADED_SEGMENT, 6.0, refine_parts={part: 2})
+        assert c == n, part
+        assert nodes1 <= nodes <= nodes2, part
+        assert n1 < n < n2, part
+    c, n, nodes = _grid_nodes("actuator", GRADED_SEGMENT, 6.0, refine_parts={p: 2 for p in PARTS})
+    assert (c, n) == (c2, n2) and nodes == nodes2
+
+
+def test_refine_parts_layers_divide_only_the_thin_layers():
+    """{"layers": 3} cuts the SCL, the fiber layers and the inner walls in three through their
+    thickness: the y grid lines of a section gain two lines inside each of the five thin y layers
+    and none elsewhere (the 8-10-16 section: the SCL 0-1, the fiber layers 3-3.2 and 12.8-13, the
+    inner walls 3.2-4 and 12-12.8 mm)."""
+    _, _, nodes1 = _grid_nodes("actuator", GRADED_SEGMENT, 6.0)
+    _, _, nodes3 = _grid_nodes("actuator", GRADED_SEGMENT, 6.0, refine_parts={"layers": 3})
+    ys1 = sorted({p[1] for p in nodes1 if p[0] == 0 and p[2] == 0})
+    ys3 = sorted({p[1] for p in nodes3 if p[0] == 0 and p[2] == 0})
+    layers = [(0.0, 1.0), (3.0, 3.2), (3.2, 4.0), (12.0, 12.8), (12.8, 13.0)]
+    new = sorted(y * 1e-6 for y in set(ys3) - set(ys1))
+    thirds = sorted(a + k * (b - a) / 3 for a, b in layers for k in (1, 2))
+    assert new == pytest.approx(thirds, abs=1e-5)
+
+
+@pytest.mark.parametrize("parts, needle", [({"walls": 2}, r"geometry.refine_parts.walls: no such part"),
+                                           ({"layers": 0}, r"geometry.refine_parts.layers = 0 must be an integer"),
+                                           ({"layers": 1.5}, r"geometry.refine_parts.layers = 1.5 must be an integer"),
+                                           (2, r"geometry.refine_parts = 2 must be a table")])
+def test_bad_refine_parts(parts, needle):
+    with pytest.raises(GeometryError, match=needle):
+        builder("actuator").validate(refine_parts=parts)
+
+
+@pytest.mark.parametrize("length, size, n", [(1.0, 1.0, 2), (8.0, 4.0, 3), (0.6, 0.2, 4), (1.0, 6.0, 1), (8.0, 6.0, 2),
+                                             (58.0, 12.0, 5), (0.8, 6.0, 1)])
+def test_grid_divisions_strictly_shorter_than_the_size(length, size, n):
+    """floor(L / h) + 1 elements (geometry/grid.py: divisions), whether the length carries Gmsh's
+    bounding-box padding (1e-7 mm on each side) or not: the grids measured here were built so."""
+    from geometry.grid import divisions
+
+    assert divisions(length, size) == n
+    assert divisions(length + 2e-7, size) == n

@@ -202,7 +202,7 @@ def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
     graded_h4_q2 as the errors of the DS10 8-10-16 fast and accurate presets: they must mesh the
     same dimensions with the same fidelity and solver.  The baseline and h4_q2 keep the ungraded
     fast grid of before, against which the graded presets are measured.  The reference levels and
-    the order study mesh the graded grid (1 mm zones in one element along the axis at refine 1);
+    the order study mesh the graded grid (1 mm zones in two elements along the axis at refine 1);
     the first order study, now a cross-check, keeps the ungraded grid it was measured on."""
     from fem.scene import load_scene
 
