@@ -49,6 +49,8 @@ from .runner import read_sidecar, run_many
 
 # the families whose grid is the actuator's (geometry/actuator.py), and so has these parts
 PART_FAMILIES = ("bending_block", "bending_free")
+# Free bending by parts has not been measured: with the thin layers divided twice alone its path
+# stopped at 68.7 kPa (docs/fidelity.md, "By parts, on free bending").
 
 
 def part_jobs(family: str, fam: Family, out: Path, parts: tuple[str, ...] = PARTS) -> list[tuple[str, Path, Path, str]]:
