@@ -172,10 +172,9 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
         return "layers" if any(abs(lo - a) < tol and abs(hi - b) < tol for a, b in layers) else "spans"
 
     def division(dx: float, dy: float, dz: float, box) -> tuple[float, float, int]:
-        t = times[part_of(dx, dy, dz, box)]
-        if dx > max(dy, dz):
-            return (dx, h_zone if in_zone(box) else h_axial, t)
-        return (max(dy, dz), h_cross, t)
+        part = part_of(dx, dy, dz, box)
+        size = {"zones": h_zone, "axial": h_axial}.get(part, h_cross)
+        return (max(dx, dy, dz), size, times[part])
 
     n_cells = transfinite(division, refine)
 

@@ -105,7 +105,7 @@ def by_parts(f1: float, parts: dict[str, tuple[float, float]], levels: dict[int,
 def analyse(family: str, fam: Family, rows: dict[str, dict[str, Any]], levels: dict[str, dict[int, float]],
             parts: tuple[str, ...]) -> dict[str, Any]:
     """Every quantity of the family, by parts; ``rows`` by label, ``levels`` quantity -> {2: .., 3: ..}."""
-    keys = [k for k in fam.qois([])]
+    keys = list(fam.qois([]))
     base = rows["reference_r1"]
     res: dict[str, Any] = {"family": family, "case": fam.case, "key": fam.key, "parts": list(parts),
                            "runs": list(rows.values()), "quantities": {}}
