@@ -30,8 +30,8 @@ RUN_CASE = "bending/8-10-16_dragon_skin_10_free"
 REPEATS = 6
 
 
-def deformed_mechanics(case: str) -> tuple[Any, Any]:
-    """(the Mechanics, the fidelity) of ``case`` at its fast mesh on this rank alone, at load t =
+def deformed_mechanics(case: str, fidelity: str = "fast") -> tuple[Any, Any]:
+    """(the Mechanics, the fidelity) of ``case`` at its ``fidelity`` on this rank alone, at load t =
     0.2 and a smooth displacement of a few per cent strain (mm): a state where every law is
     nonlinear and the follower pressure acts."""
     import numpy as np
@@ -44,7 +44,7 @@ def deformed_mechanics(case: str) -> tuple[Any, Any]:
     from .scene import load_scene
 
     scene = load_scene(str(ROOT / "cases" / f"{case}.toml"))
-    fid = scene.fidelity("fast")
+    fid = scene.fidelity(fidelity)
     materials = {name: resolve_material(name, m) for name, m in scene.materials.items()}
     mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.mesh_geometry(fid), fid.mesh_size_mm,
                                      fid.geometry_order, MPI.COMM_SELF, refine=fid.refine, cell=fid.cell)
@@ -55,16 +55,16 @@ def deformed_mechanics(case: str) -> tuple[Any, Any]:
     return mech, fid
 
 
-def kernel_record(case: str, repeats: int = REPEATS) -> dict[str, Any]:
-    """Assembly times of the tangent and the residual of ``case`` (fast mesh, 1 rank), baseline
-    flags against the project's, at one deformed state (module docstring)."""
+def kernel_record(case: str, repeats: int = REPEATS, fidelity: str = "fast") -> dict[str, Any]:
+    """Assembly times of the tangent and the residual of ``case`` (its ``fidelity``'s mesh and
+    element, 1 rank), baseline flags against the project's, at one deformed state (module docstring)."""
     from dolfinx import fem
     from dolfinx.fem import petsc as fpetsc
     from petsc4py import PETSc
 
     from .jit import compile_args
 
-    mech, fid = deformed_mechanics(case)
+    mech, fid = deformed_mechanics(case, fidelity)
     mesh = mech.mesh
     rec: dict[str, Any] = {"case": case, "dofs": mech.dofs, "cells": mesh.topology.index_map(3).size_local,
                            "element": mech.element, "quadrature_degree": fid.quadrature_degree}

@@ -102,7 +102,9 @@ class Checkpoint:
         self.identity = json.loads(json.dumps(identity, default=str))
         imap, self.bs = V.dofmap.index_map, V.dofmap.index_map_bs
         self.n_owned = imap.size_local
-        self.X = V.tabulate_dof_coordinates()[: self.n_owned]
+        from .locate import dof_coordinates
+
+        self.X = dof_coordinates(V)[: self.n_owned]  # edge midpoints for the serendipity brick's moments
         self._coordinates: np.ndarray | None = None  # every rank's X, on rank 0: gathered once, not per step
 
     @property

@@ -42,9 +42,11 @@ def _rss_MiB() -> tuple[float, float]:
 
 
 def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
-          petsc: dict[str, str] | None = None, comm: MPI.Comm = MPI.COMM_WORLD, mesh_only: bool = False) -> dict:
+          petsc: dict[str, str] | None = None, comm: MPI.Comm = MPI.COMM_WORLD, mesh_only: bool = False,
+          fidelity: str | None = None) -> dict:
     """The record of one tangent solve (module docstring); with ``mesh_only`` only the mesh's
-    cells and DOFs (for sizes whose solve is projected, not run)."""
+    cells and DOFs (for sizes whose solve is projected, not run); ``fidelity`` the scene's
+    fidelity whose element it takes (its default one if None)."""
     from dolfinx import fem
     from dolfinx.fem import petsc as fpetsc
     from petsc4py import PETSc
@@ -66,7 +68,11 @@ def probe(scene_path: str, mesh_size_mm: float, solver: str, load: float = 0.05,
     if not mesh_size_mm > 0:
         raise SceneError(f"--mesh-size-mm {mesh_size_mm}: must be > 0")
     scene = load_scene(scene_path)
-    fid = dataclasses.replace(scene.fidelity(None), mesh_size_mm=mesh_size_mm, mesh={})
+    fid = dataclasses.replace(scene.fidelity(fidelity), mesh_size_mm=mesh_size_mm, mesh={})
+    if fid.element == "serendipity" and solver != "mumps":  # GAMG's modes, BDDC's corners: nodal (scenes.load)
+        raise SceneError(f"--solver {solver}: the fidelity '{fidelity or scene.default_fidelity}' is serendipity "
+                         "bricks, which take MUMPS only; give --fidelity with a Lagrange element (the free bending "
+                         "scenes: fast_tet)")
     spec = dataclasses.replace(scene.solver, linear=solver, petsc={**scene.solver.petsc, **(petsc or {})})
     materials = {name: resolve_material(name, m) for name, m in scene.materials.items()}
     t0 = time.perf_counter()
@@ -175,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--petsc", nargs="*", default=[], metavar="KEY=VALUE")
     ap.add_argument("--json", type=Path, help="write the record here (rank 0), else print it")
     ap.add_argument("--mesh-only", action="store_true", help="only the mesh's cells and DOFs")
+    ap.add_argument("--fidelity", help="the fidelity whose element, quadrature and cell it takes (default: the "
+                    "scene's own; the free bending scenes' P2 tetrahedra: fast_tet)")
     args = ap.parse_args(argv)
     from geometry import GeometryError
     from materials.errors import MaterialError
@@ -186,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     comm = MPI.COMM_WORLD
     try:
         rec = probe(args.scene, args.mesh_size_mm, args.solver, args.load, _petsc_pairs(args.petsc), comm,
-                    args.mesh_only)
+                    args.mesh_only, args.fidelity)
     except (SceneError, GeometryError, MaterialError) as exc:
         if comm.rank == 0:
             print(f"error: {exc}", file=sys.stderr)

@@ -32,7 +32,7 @@ class Locator:
         nodes = V.dofmap.list.array.reshape(ncells, -1)
         self.node_region = np.full(self.n_owned + V.dofmap.index_map.num_ghosts, -1, dtype=np.int32)
         self.node_region[nodes.ravel()] = np.repeat(cell_region, nodes.shape[1])
-        self.node_x = V.tabulate_dof_coordinates()
+        self.node_x = dof_coordinates(V)
         geo = mesh.geometry
         self.cell_x = geo.x[geo.dofmap.array.reshape(ncells, -1)].mean(axis=1)
 
@@ -73,3 +73,30 @@ class Locator:
         x = best[1]
         return f"det F = {best[0]:.2g} at ({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f}) mm in '{self._name(best[2])}'"
 
+
+
+
+def dof_coordinates(V: fem.FunctionSpace) -> np.ndarray:
+    """Where each DOF node of V sits (local nodes, owned then ghosts): its point, for an element
+    of point evaluations (Lagrange); else the midpoint of the entity the DOF belongs to (the
+    serendipity brick's edge moments: the edge's midpoint).  The latter on straight cells, whose
+    geometry nodes are the vertices in basix's numbering (the hexahedra of the structured grids)."""
+    try:
+        return V.tabulate_dof_coordinates()
+    except RuntimeError:  # "this element does not have pointwise evaluation"
+        pass
+    import basix
+
+    mesh = V.mesh
+    ncells = mesh.topology.index_map(3).size_local + mesh.topology.index_map(3).num_ghosts
+    nodes = V.dofmap.list.array.reshape(ncells, -1)
+    corners = mesh.geometry.x[mesh.geometry.dofmap.array.reshape(ncells, -1)]
+    layout = V.dofmap.dof_layout
+    topology = basix.topology(getattr(basix.CellType, mesh.topology.cell_type.name))
+    x = np.zeros((V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts, 3))
+    for dim, entities in enumerate(topology):
+        for i, vertices in enumerate(entities):
+            local = layout.entity_dofs(dim, i)
+            if local:
+                x[nodes[:, local]] = corners[:, vertices].mean(axis=1)[:, None, :]
+    return x

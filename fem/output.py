@@ -34,6 +34,7 @@ from mpi4py import MPI
 
 from .errors import SceneError
 from .jit import active_compile_args
+from .locate import dof_coordinates
 from .problem import Mechanics
 
 
@@ -269,7 +270,7 @@ class ResultFolder:
         # the nodal values with their points, gathered: what a scene's [imperfection] reads
         V = phi.function_space
         n = V.dofmap.index_map.size_local
-        X = self.comm.gather(V.tabulate_dof_coordinates()[:n], root=0)
+        X = self.comm.gather(dof_coordinates(V)[:n], root=0)
         values = self.comm.gather(phi.x.array.reshape(-1, 3)[:n], root=0)
         if self.comm.rank == 0:
             np.savez(self.path / f"{name}.npz", X_mm=np.concatenate(X), phi=np.concatenate(values))
@@ -291,7 +292,7 @@ class ResultFolder:
 
         self._update()
         # the solution space itself (P2 on straight cells too): quadratic cells render curved
-        if write_final_state(self.path, self.mech.u, self.region_out, self.comm) is None:
+        if write_final_state(self.path, self._drawn(), self.region_out, self.comm) is None:
             return ""
         if self.comm.rank == 0:
             write_paraview_script(self.path)
@@ -301,8 +302,16 @@ class ResultFolder:
         """``name`` (a .vtu, as final_state.vtu) of the displacement ``mech.u`` holds now."""
         from .view import write_final_state
 
-        write_final_state(self.path, self.mech.u, self.region_out, self.comm, name=name)
+        if self.mech.fidelity.element != "lagrange":
+            self._update()
+        write_final_state(self.path, self._drawn(), self.region_out, self.comm, name=name)
         return name
+
+    def _drawn(self) -> fem.Function:
+        """The displacement a .vtu draws: u in its own space if that is Lagrange; the serendipity
+        brick's (whose edge DOFs are moments, which VTK cannot place) interpolated at the
+        geometry's nodes (the hexahedra's corners, which the drawing keeps of Q2 too)."""
+        return self.mech.u if self.mech.fidelity.element == "lagrange" else self.u_out
 
     # ---------------------------------------------------------------- finish
     def close(self) -> None:

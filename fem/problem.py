@@ -86,6 +86,8 @@ class Mechanics:
     loads: LoadSet = field(default_factory=LoadSet)
     # the adaptive viscous stabilization of load stepping (scene.solver.stabilization_viscosity_MPa_s), or None
     stabilization: ViscousStabilization | None = None
+    # the [[bc]] name (or bc<i>) of each entry of bcs
+    bc_names: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.state is None:
@@ -100,6 +102,8 @@ class Mechanics:
         """The element as the run's header and sidecar name it: P2 (tetrahedra) or Q2 (hexahedra),
         or P2-P1 mixed (naming the regions that keep the displacement formulation on the mixed
         space)."""
+        if self.fidelity.element == "serendipity":
+            return f"S{self.fidelity.degree}"
         k = "Q" if self.fidelity.cell == "hexahedron" else "P"
         if not self.mixed:
             return f"{k}{self.fidelity.degree}"
@@ -138,14 +142,12 @@ class Mechanics:
         antisymmetric ones; the latter are those of the half model under these conditions (the
         other conditions unchanged), with the same eigenvalues (both Rayleigh quotients halve)."""
         spec = next(b for b in self.scene.bcs if b.name == name)
-        bcs = [fem.dirichletbc(PETSc.ScalarType(0.0), dofs, self.V.sub(COMPONENTS[comp]))
-               for (bc, comp), dofs in self.bc_dofs.items() if bc != name]
+        bcs = [b for bc, b in zip(self.bc_names, self.bcs, strict=True) if bc != name]  # the others as they are
         fdim = self.mesh.topology.dim - 1
         facets = np.concatenate([self.facet_tags.find(self.facet_names[s]) for s in spec.surfaces])
         for comp, i in COMPONENTS.items():
             if comp not in spec.fix:
-                sub = self.V.sub(i)
-                bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), fem.locate_dofs_topological(sub, fdim, facets), sub))
+                bcs.append(zero_bc(self.V.sub(i), fdim, facets)[0])
         return bcs
 
     def set_load(self, t: float) -> None:
@@ -235,7 +237,8 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
         d_state = ufl.TrialFunction(W)
         Vbc = W.sub(0)
     else:
-        V = fem.VectorFunctionSpace(mesh, ("CG", fidelity.degree))
+        # the 20-node brick is basix's serendipity family ("S"); everything else Lagrange
+        V = fem.VectorFunctionSpace(mesh, ("S" if fidelity.element == "serendipity" else "CG", fidelity.degree))
         u = fem.Function(V, name="displacement_mm")
         state, disp, pressure_field, u_map = u, u, None, None
         w_test = v = ufl.TestFunction(V)
@@ -347,7 +350,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
 
     fdim = mesh.topology.dim - 1
     mesh.topology.create_connectivity(fdim, mesh.topology.dim)
-    bcs, bc_dofs = [], {}
+    bcs, bc_dofs, bc_names = [], {}, []
     for i, bc in enumerate(scene.bcs):
         if bc.line:
             marker = line_marker(f"scene.bc[{i}].line", bc.line, tags)
@@ -358,10 +361,12 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
             sub = Vbc.sub(COMPONENTS[comp])
             if bc.line:
                 dofs = fem.locate_dofs_geometrical((sub, sub.collapse()[0]), marker)[0]
+                bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
             else:
-                dofs = fem.locate_dofs_topological(sub, fdim, facets)
-            bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
+                condition, dofs = zero_bc(sub, fdim, facets)
+                bcs.append(condition)
             bc_dofs[(bc.name or f"bc{i}", comp)] = dofs
+            bc_names.append(bc.name or f"bc{i}")
     if volume_control is not None:
         volume_control.measure_reference(mesh.comm)
     # what reads the displacement after a solve sees u: in the mixed formulation F of the copy
@@ -369,7 +374,7 @@ def build_mechanics(scene: Scene, fidelity: Fidelity, mesh, cell_tags, facet_tag
     return Mechanics(mesh, cell_tags, facet_tags, dict(tags.cells), dict(tags.facets), V, u, F_out, R, dR, bcs,
                      materials, densities, dx, ds, scene, fidelity, bc_dofs, dict(tags.lines),
                      volume_control, contact, slack, state, np.asarray(u_map) if mixed else None, loads=loads,
-                     stabilization=stabilization)
+                     stabilization=stabilization, bc_names=bc_names)
 
 
 def _refuse_in_mixed(scene: Scene) -> None:
@@ -388,6 +393,19 @@ def _refuse_in_mixed(scene: Scene) -> None:
     if scene.solver.continuation != "load":
         raise SceneError(f"{where}: scene.solver.continuation = '{scene.solver.continuation}' is not supported "
                          "with it yet (use 'load')")
+
+
+def zero_bc(sub: fem.FunctionSpace, fdim: int, facets: np.ndarray) -> tuple[Any, np.ndarray]:
+    """u_i = 0 on ``facets`` for the component space ``sub``, and its DOFs (indices of the whole
+    space).  A Lagrange element takes the constant 0.  The serendipity brick's edge DOFs are
+    moments, which dolfinx does not set from a constant: its zero is a function on the collapsed
+    component space (a moment of 0 is 0, so the condition is the same)."""
+    if sub.ufl_element().family() == "S":
+        collapsed = sub.collapse()[0]
+        pair = fem.locate_dofs_topological((sub, collapsed), fdim, facets)
+        return fem.dirichletbc(fem.Function(collapsed), pair, sub), pair[0]
+    dofs = fem.locate_dofs_topological(sub, fdim, facets)
+    return fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub), dofs
 
 
 def surface_nodes(V: fem.FunctionSpace, facet_tags: dmesh.MeshTags, tag: int) -> np.ndarray:

@@ -28,6 +28,7 @@ from geometry import builder as geometry_builder
 from geometry.gmsh_io import TagNames, check_cell
 from materials.resolve import resolve_material
 from scenes import COMPONENTS, PRESSURE_UNITS_TO_MPA, Scene, SceneError  # noqa: F401  (re-exported)
+from scenes.load import check_element
 from scenes.schema import fail
 
 
@@ -47,6 +48,7 @@ def resolve_run(scene: Scene | str | Path, fidelity: str | None = None,
         scene = load_scene(scene)
     fid = scene.fidelity(fidelity)
     name = fidelity or scene.default_fidelity
+    check_element(scene, name)
     solver = scene.solver
     if petsc:
         solver = dataclasses.replace(solver, petsc={**solver.petsc, **petsc})

@@ -300,3 +300,35 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
         path=path,
         time_unit=time_unit,
     )
+
+
+
+# The QoI kinds that read the displacement's nodal values (or locate nodes by their coordinates)
+NODAL_QOIS = ("max_displacement", "span", "max_component", "contact", "line_deflection", "interface")
+
+
+def check_element(scene: Scene, name: str) -> None:
+    """What the fidelity ``name`` of ``scene`` cannot run with its element, before anything is
+    meshed: the serendipity brick's edge DOFs are integral moments, not nodal values, so nothing
+    that reads nodal values or finds DOFs by their coordinates.  Checked for the fidelity a run
+    takes (``fem.scene.resolve_run``), so a scene may keep such a preset beside Lagrange ones."""
+    if scene.fidelities[name].element != "serendipity":
+        return
+    where = f"scene.fidelity.{name}.element"
+    for i, q in enumerate(scene.qois):
+        if q.kind in NODAL_QOIS:
+            fail(where, f"'serendipity' with scene.qoi[{i}].kind = '{q.kind}', which reads nodal values (the "
+                        "20-node brick's edge DOFs are moments): use element = 'lagrange'")
+    for i, bc in enumerate(scene.bcs):
+        if bc.line:
+            fail(where, f"'serendipity' with scene.bc[{i}].line, which finds its DOFs by their coordinates: "
+                        "use element = 'lagrange'")
+    if scene.contact is not None:
+        fail(where, "'serendipity' with [contact], whose gap is read at the nodes: use element = 'lagrange'")
+    for k, m in scene.materials.items():
+        if m.formulation == "mixed":
+            fail(where, f"'serendipity' with scene.materials.{k}.formulation = 'mixed' (Taylor-Hood on Lagrange "
+                        "elements): use element = 'lagrange'")
+    if scene.solver.linear != "mumps":
+        fail(where, f"'serendipity' with scene.solver.linear = '{scene.solver.linear}': GAMG's rigid-body modes "
+                    "and BDDC's corners are built from the DOFs' coordinates; give linear = 'mumps'")

@@ -74,6 +74,11 @@ class Fidelity:
     # "hexahedron" (the grid boxes themselves; the structured builders only, straight-sided):
     # degree 2 is then the 27-node Lagrange Q2, with Gauss-Jacobi quadrature (positive weights).
     cell: str = "tetrahedron"
+    # The displacement's element family: "lagrange" (P<degree> on tetrahedra, Q<degree> on
+    # hexahedra), or "serendipity" on hexahedra, degree 2: the 20-node brick, whose vertex DOFs are
+    # values and whose edge DOFs are the displacement's means along the edges (integral moments).
+    # On a structured grid it has about half the DOFs of Q2 (no face and cell nodes).
+    element: str = "lagrange"
     # Meshing keys of a structured builder's geometry that this fidelity sets for itself
     # (MESH_KEYS: the actuator's axial_size_factor, its graded zones root_zone_mm, tip_zone_mm,
     # zone_size_factor, and refine_parts, one part of the grid divided alone), e.g.
@@ -112,6 +117,17 @@ class Fidelity:
         if self.cell == "hexahedron" and self.geometry_order != 1:
             fail(f"{where}.geometry_order", f"{self.geometry_order}: hexahedra are built on the straight-sided grid "
                                             "boxes of a structured builder, give geometry_order = 1")
+        if self.element not in ("lagrange", "serendipity"):
+            fail(f"{where}.element", f"'{self.element}' must be 'lagrange' or 'serendipity'")
+        if self.element == "serendipity":
+            if self.cell != "hexahedron":
+                fail(f"{where}.element", f"'serendipity' is the 20-node brick: give cell = 'hexahedron' "
+                                         f"(not '{self.cell}')")
+            if self.degree != 2:
+                fail(f"{where}.degree", f"{self.degree}: the serendipity element is the 20-node brick, give degree = 2")
+            if self.formulation != "displacement":
+                fail(f"{where}.formulation", "'mixed' is Taylor-Hood on Lagrange elements; 'serendipity' takes "
+                                             "the displacement formulation")
         for name in ("dt_initial", "dt_min", "dt_max"):
             positive(f"{where}.{name}", getattr(self, name))
         if not self.dt_min <= self.dt_initial <= self.dt_max:

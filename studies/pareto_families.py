@@ -95,6 +95,8 @@ BENDING_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.05}
 REFERENCE_STEPS = {"dt_initial": 0.01, "dt_min": 1e-4, "dt_max": 0.02}
 LOOSE = {"newton_rtol": 1e-6}
 HEX = {"cell": "hexahedron"}
+# the 20-node serendipity brick on the same grid boxes: no face or cell nodes, about half Q2's DOFs
+SERENDIPITY = {"cell": "hexahedron", "element": "serendipity"}
 CUFF_BIG_STEPS = {"dt_initial": 0.1, "dt_min": 1e-4, "dt_max": 0.25}  # of the 37 s cycle
 # The periodic chamber's references start where the step control lands from 0.1 after seven failed
 # attempts at refine 1, 2 and 3 alike (0.1 / 2^7; the 1 mm top layer stiffens as a membrane only
@@ -150,6 +152,19 @@ def _bending_ladder(solver: dict[str, Any]) -> tuple[Point, ...]:
               solver),
         Point("graded_h4_q2_zone2", {**h4, **P2Q2, **LOOSE, "mesh": ZONES2}, solver),
         Point("graded_h2_q2", {"mesh_size_mm": 2.0, **P2Q2, **BENDING_STEPS, **LOOSE, "mesh": ZONES2}, solver),
+        # serendipity bricks on the graded grids, 3 x 3 x 3 Gauss points: the reference's grid (6 mm
+        # across, 12 mm along), fast's (4 mm, 12 mm), accurate's (4 mm, 8 mm), and 6 mm across with
+        # about 15.5 mm along; the reduced 2 x 2 x 2 rule (the 20-node brick's usual one) on fast's grid
+        Point("ser_h6_q4", {"mesh_size_mm": 6.0, **P2Q4, **BENDING_STEPS, **SERENDIPITY, **LOOSE,
+                            "mesh": {**ZONES1, "zone_size_factor": 1.0 / 6.0, "axial_size_factor": 2.0}}, solver),
+        Point("ser_h6_q4_axial16", {"mesh_size_mm": 6.0, **P2Q4, **BENDING_STEPS, **SERENDIPITY, **LOOSE,
+                                    "mesh": {**ZONES1, "zone_size_factor": 1.0 / 6.0, "axial_size_factor": 8.0 / 3.0}},
+              solver),
+        Point("ser_h4_q4_axial12", {**h4, **P2Q4, **SERENDIPITY, **LOOSE, "mesh": {**ZONES1, "axial_size_factor": 3.0}},
+              solver),
+        Point("ser_h4_q2_axial12", {**h4, **P2Q2, **SERENDIPITY, **LOOSE, "mesh": {**ZONES1, "axial_size_factor": 3.0}},
+              solver),
+        Point("ser_h4_q4", {**h4, **P2Q4, **SERENDIPITY, **LOOSE, "mesh": ZONES1}, solver),
     )
 
 

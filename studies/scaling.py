@@ -48,15 +48,27 @@ FAMILIES: dict[str, tuple[str, list[float]]] = {
 QUICK: dict[str, tuple[str, list[float]]] = {"tube": ("cases/tube_neohooke.toml", [1.6, 1.2])}
 
 
-def family_scene(family: str, scene: str, out: Path) -> str:
-    """The scene a family probes: the case itself, or for a *_mixed family an overlay of it with
-    its default fidelity in the mixed formulation."""
-    if not family.endswith("_mixed"):
-        return scene
+# The solver studies measure the P2 tetrahedral tangent they were built on: a scene's fast_tet
+# where it has one (the free bending scenes, whose fast is serendipity bricks), else its default.
+TETRAHEDRA = "fast_tet"
+
+
+def probe_fidelity(scene: str) -> str:
+    """The fidelity of ``scene`` whose element the probes take (``TETRAHEDRA`` where defined)."""
     from scenes import load_scene
 
+    s = load_scene(Path(scene).resolve())
+    return TETRAHEDRA if TETRAHEDRA in s.fidelities else s.default_fidelity
+
+
+def family_scene(family: str, scene: str, out: Path) -> str:
+    """The scene a family probes: the case itself, or for a *_mixed family an overlay of it with
+    its probe fidelity (probe_fidelity) in the mixed formulation."""
+    if not family.endswith("_mixed"):
+        return scene
+
     base = Path(scene).resolve()
-    fid = load_scene(base).default_fidelity
+    fid = probe_fidelity(scene)
     path = out / "scenes" / f"{family}.toml"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(f'[scene]\nextends = "{base}"\nname = "{family}"\n[fidelity.{fid}]\nformulation = "mixed"\n')
@@ -73,7 +85,8 @@ def probe(scene: str, h: float, solver: str, ranks: int, out: Path, mesh_only: b
     options to the solver's; ``tag`` names such a variant's record file."""
     name = f"{Path(scene).stem}-h{h:g}-{solver}-np{ranks}" + ("-mesh" if mesh_only else "") + (f"-{tag}" if tag else "")
     path = out / "probes" / f"{name}.json"
-    args = [scene, "--mesh-size-mm", f"{h:g}", "--solver", solver, "--json", str(path)]
+    args = [scene, "--mesh-size-mm", f"{h:g}", "--solver", solver, "--json", str(path),
+            "--fidelity", probe_fidelity(scene)]
     extra = ["--petsc", *(f"{k}={v}" for k, v in petsc.items())] if petsc else []
     proc = run_fem(*args, *(["--mesh-only"] if mesh_only else []), *extra, ranks=ranks, module="fem.linear_probe")
     if proc.returncode != 0 or not path.exists():

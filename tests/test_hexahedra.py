@@ -53,7 +53,7 @@ def test_the_cavity_volume_on_hexahedra_is_the_channel():
     from fem.qoi import build_qois
 
     scene = variant("bending/8-10-16_dragon_skin_10_free", mesh_size_mm=4.0, cell="hexahedron",
-                    quadrature_degree=4)
+                    element="lagrange", quadrature_degree=4)
     fid = scene.fidelity(None)
     mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, 1, cell=fid.cell)
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags)
@@ -63,7 +63,7 @@ def test_the_cavity_volume_on_hexahedra_is_the_channel():
 
 def test_tangent_matches_finite_differences_on_q2_hexahedra():
     scene = variant("bending/8-10-16_dragon_skin_10_free", mesh_size_mm=4.0, cell="hexahedron",
-                    quadrature_degree=4)
+                    element="lagrange", quadrature_degree=4)
     fid = scene.fidelity(None)
     mesh, ct, ft, tags = create_mesh(scene.geometry_builder, scene.geometry, fid.mesh_size_mm, 1, cell=fid.cell)
     mech = build_mechanics(scene, fid, mesh, ct, ft, tags)
@@ -105,12 +105,12 @@ def _short(refine, cell):
         d["pressure"][0]["path"] = [[0.0, 0.0], [1.0, 10.0]]
         d["stop"] = []
     return variant("bending/8-10-16_dragon_skin_10_free", edit=edit, mesh_size_mm=4.0, refine=refine, cell=cell,
-                   quadrature_degree=4, dt_initial=1.0, dt_max=1.0, mesh={})
+                   element="lagrange", quadrature_degree=4, dt_initial=1.0, dt_max=1.0, mesh={})
 
 
 @pytest.mark.mpi
 def test_q2_hexahedra_one_and_two_ranks_agree(tmp_path):
-    """The short segment on Q2 hexahedra (5,997 DOFs) on 1 and 2 ranks: the same tip angle."""
+    """The short segment on Q2 hexahedra on 1 and 2 ranks: the same tip angle."""
     import json
 
     from conftest import ROOT, cli
@@ -118,7 +118,8 @@ def test_q2_hexahedra_one_and_two_ranks_agree(tmp_path):
     scene = tmp_path / "hex.toml"
     scene.write_text(f'[scene]\nextends = "{ROOT / "cases" / "bending" / "8-10-16_dragon_skin_10_free.toml"}"\n'
                      'name = "short_hex"\nfidelity = "fast"\n\n[geometry]\nlength_mm = 10.0\n\n'
-                     '[fidelity.fast]\ncell = "hexahedron"\nquadrature_degree = 4\ndt_initial = 0.5\ndt_max = 0.5\n\n'
+                     '[fidelity.fast]\ncell = "hexahedron"\nelement = "lagrange"\nquadrature_degree = 4\n'
+                     'dt_initial = 0.5\ndt_max = 0.5\n\n'
                      '[[pressure]]\nsurfaces = ["cavity"]\nunit = "kPa"\npath = [[0.0, 0.0], [1.0, 10.0]]\n')
     angle = {}
     for ranks in (1, 2):

@@ -47,9 +47,16 @@ def test_the_project_flags_leave_the_actuator_kernels_unchanged():
     from fem.jit import COMPILE_ARGS, compile_args
 
     assert compile_args() == list(COMPILE_ARGS)
-    rec = kernel_record("bending/8-10-16_dragon_skin_10_free", repeats=1)
+    # the P2 tetrahedra: bitwise (1e-14 is a few ulps of the norm)
+    rec = kernel_record("bending/8-10-16_dragon_skin_10_free", repeats=1, fidelity="fast_tet")
     assert rec["project"]["flags"] == "-O2 -fno-math-errno -g0"
     assert rec["tangent_diff_rel"] < 1e-14 and rec["residual_diff_rel"] < 1e-14, rec
+    # the serendipity bricks of the fast: the tangent bitwise, the residual not quite (measured
+    # 3.3e-13 relative; the fast's path under both flags: the same 22 steps and 147 iterations, tip
+    # angles equal to 1.8e-8 deg, docs/fidelity.md)
+    rec = kernel_record("bending/8-10-16_dragon_skin_10_free", repeats=1, fidelity="fast")
+    assert rec["element"] == "S2"
+    assert rec["tangent_diff_rel"] < 1e-14 and rec["residual_diff_rel"] < 1e-12, rec
 
 
 @pytest.mark.slow

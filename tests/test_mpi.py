@@ -251,7 +251,8 @@ def test_bddc_newton_agrees_over_ranks_and_with_mumps(tmp_path):
     scenes = {}
     for linear in ("mumps", "bddc"):
         scenes[linear] = tmp_path / f"{linear}.toml"
-        scenes[linear].write_text(f'[scene]\nextends = "{case}"\nname = "short_{linear}"\n'
+        # the tetrahedral fast: BDDC builds its corners from nodal coordinates (not the bricks' moments)
+        scenes[linear].write_text(f'[scene]\nextends = "{case}"\nname = "short_{linear}"\nfidelity = "fast_tet"\n'
                                   f'[solver]\nlinear = "{linear}"\n[[stop]]\nqoi = "tip_angle_deg"\nabove = 5.0\n')
 
     def steps(linear, ranks):

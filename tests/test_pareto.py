@@ -198,9 +198,11 @@ def test_pipeline_writes_family_json_figure_and_summary(tmp_path, monkeypatch):
 
 
 def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
-    """docs/fidelity.md and the scene files state the errors of graded_h4_q2_axial12 and
-    graded_h4_q2 as the errors of the DS10 8-10-16 fast and accurate presets: they must mesh the
-    same dimensions with the same fidelity and solver.  The baseline and h4_q2 keep the ungraded
+    """docs/fidelity.md and the scene files state the errors of ser_h6_q4 and ser_h4_q4 as the
+    errors of the DS10 8-10-16 fast and accurate presets (serendipity bricks), and those of
+    graded_h4_q2_axial12 and graded_h4_q2 as the errors of its tetrahedral fast_tet and
+    accurate_tet: they must mesh the same dimensions with the same fidelity and solver.  The
+    baseline and h4_q2 keep the ungraded
     fast grid of before, against which the graded presets are measured.  The reference levels and
     the order study mesh the graded grid (1 mm zones in two elements along the axis at refine 1);
     the first order study, now a cross-check, keeps the ungraded grid it was measured on."""
@@ -209,14 +211,20 @@ def test_the_shipped_bending_presets_are_the_measured_ladder_points(tmp_path):
     fam = pareto.FAMILIES["bending_free"]
     scenes = {label: load_scene(path) for label, path, _, _ in pareto.jobs("bending_free", fam, tmp_path)}
     case = load_scene(fam.case)
-    for preset, point in (("fast", "graded_h4_q2_axial12"), ("accurate", "graded_h4_q2")):
+    presets = {"fast": "ser_h6_q4", "accurate": "ser_h4_q4", "fast_tet": "graded_h4_q2_axial12",
+               "accurate_tet": "graded_h4_q2"}
+    for preset, point in presets.items():
         assert case.fidelity(preset) == scenes[point].fidelity("point"), preset
         assert case.mesh_geometry(case.fidelity(preset)) == scenes[point].mesh_geometry(scenes[point].fidelity("point"))
         assert case.solver == scenes[point].solver, preset
-    for preset, axial in (("fast", 3.0), ("accurate", 2.0)):
-        graded = case.mesh_geometry(case.fidelity(preset))
-        assert graded["root_zone_mm"] == graded["tip_zone_mm"] == 1.0 and graded["zone_size_factor"] == 0.25
-        assert graded["axial_size_factor"] == axial, preset
+    # the zones' 1 mm in two elements of 0.5 mm, and along the middle 12 / 8 / 12 / 8 mm
+    for preset, along in (("fast", 12.0), ("accurate", 8.0), ("fast_tet", 12.0), ("accurate_tet", 8.0)):
+        fid = case.fidelity(preset)
+        graded = case.mesh_geometry(fid)
+        assert graded["root_zone_mm"] == graded["tip_zone_mm"] == 1.0, preset
+        assert graded["zone_size_factor"] * fid.mesh_size_mm == pytest.approx(1.0, rel=1e-12), preset
+        assert graded["axial_size_factor"] * fid.mesh_size_mm == pytest.approx(along, rel=1e-12), preset
+    assert [case.fidelity(p).element for p in presets] == ["serendipity", "serendipity", "lagrange", "lagrange"]
     for label in ("baseline", "h4_q2", "cross_bending_short_segment_r1", "cross_bending_short_segment_hex_r3"):
         dims = scenes[label].mesh_geometry(scenes[label].fidelity("point"))
         assert dims.get("root_zone_mm", 0.0) == 0.0 == dims.get("tip_zone_mm", 0.0), label
@@ -254,9 +262,11 @@ def test_the_presets_baseline_is_each_bending_case_with_the_fast_of_before(tmp_p
         assert (shipped.solver.jacobian_reuse_ratio, shipped.solver.predictor) == (0.0, predictor), case
         assert shipped.fidelity("fast").newton_rtol == 1e-6, case
         assert (base.solver.jacobian_reuse_ratio, base.solver.predictor, base.solver.rtol) == (0.2, "secant", 1e-9)
-        ungraded = {**shipped.fidelity("fast").mesh, "root_zone_mm": 0.0, "tip_zone_mm": 0.0, "axial_size_factor": 2.0}
-        assert base.fidelity("fast") == dataclasses.replace(shipped.fidelity("fast"), newton_rtol=0.0,
-                                                            mesh=ungraded), case
+        # the fast of before is the tetrahedral fast_tet (the block's fast still), ungraded
+        tet = shipped.fidelity("fast_tet")
+        ungraded = {**tet.mesh, "root_zone_mm": 0.0, "tip_zone_mm": 0.0, "axial_size_factor": 2.0}
+        assert base.fidelity("fast") == dataclasses.replace(tet, newton_rtol=0.0, mesh=ungraded), case
+        assert shipped.fidelity("fast").element == ("lagrange" if case.endswith("_block") else "serendipity"), case
         assert shipped.mesh_geometry(shipped.fidelity("fast"))["root_zone_mm"] == 1.0, case
         assert shipped.geometry["axial_size_factor"] == 2.0, case
         old = {k: getattr(base.solver, k) for k in ("jacobian_reuse_ratio", "predictor", "rtol")}

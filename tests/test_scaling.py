@@ -7,6 +7,11 @@ import pytest
 from fem.launch import run_fem
 from studies.scaling import crossover, fit_power
 
+# the actuator's tangent as the solver studies probe it: its P2 tetrahedral preset (the free scenes'
+# fast is serendipity bricks, which take MUMPS only)
+FIDELITY = {"cases/bending/8-10-16_dragon_skin_10_free.toml": ("--fidelity", "fast_tet"),
+            "cases/cuff/base_cycle.toml": ()}
+
 
 def _quick_study(module: str, tmp_path):
     """``python -m studies.MODULE --quick`` into tmp_path/scaling; that folder, once it succeeded."""
@@ -66,8 +71,8 @@ def test_bddc_subdomain_matrices_sum_to_the_tangent_and_solve_it(tmp_path):
     recs = {}
     for solver in ("mumps", "bddc"):
         path = tmp_path / f"{solver}.json"
-        proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), ranks=2,
-                       module="fem.linear_probe")
+        proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), *FIDELITY[case],
+                       ranks=2, module="fem.linear_probe")
         assert proc.returncode == 0, proc.stderr
         recs[solver] = json.loads(path.read_text())
     b = recs["bddc"]
@@ -88,8 +93,8 @@ def test_bddc_on_eight_subdomains_of_the_actuator_converges_every_run(tmp_path):
     recs = []
     for i, (solver, ranks) in enumerate((("mumps", 2), ("bddc", 8), ("bddc", 8))):
         path = tmp_path / f"{i}.json"
-        proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), ranks=ranks,
-                       module="fem.linear_probe")
+        proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), *FIDELITY[case],
+                       ranks=ranks, module="fem.linear_probe")
         assert proc.returncode == 0, proc.stderr
         recs.append(json.loads(path.read_text()))
     m, *b = recs
@@ -109,8 +114,8 @@ def test_memory_estimates_read_the_memory_measured_on_both_families(tmp_path):
         for solver, ranks, key in (("mumps", 1, "mumps_estimate_MiB_sum"), ("mumps", 2, "mumps_estimate_MiB_sum"),
                                    ("bddc", 2, "bddc_estimate_MiB_sum")):
             path = tmp_path / f"{solver}{ranks}.json"
-            proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), ranks=ranks,
-                           module="fem.linear_probe")
+            proc = run_fem(case, "--mesh-size-mm", "4", "--solver", solver, "--json", str(path), *FIDELITY[case],
+                           ranks=ranks, module="fem.linear_probe")
             assert proc.returncode == 0, proc.stderr
             rec = json.loads(path.read_text())
             ratio = rec[key] / rec["solver_MiB_sum"]
