@@ -75,7 +75,6 @@ class Locator:
 
 
 
-
 def dof_coordinates(V: fem.FunctionSpace) -> np.ndarray:
     """Where each DOF node of V sits (local nodes, owned then ghosts): its point, for an element
     of point evaluations (Lagrange); else the midpoint of the entity the DOF belongs to (the

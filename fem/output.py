@@ -302,16 +302,17 @@ class ResultFolder:
         """``name`` (a .vtu, as final_state.vtu) of the displacement ``mech.u`` holds now."""
         from .view import write_final_state
 
-        if self.mech.fidelity.element != "lagrange":
-            self._update()
         write_final_state(self.path, self._drawn(), self.region_out, self.comm, name=name)
         return name
 
     def _drawn(self) -> fem.Function:
         """The displacement a .vtu draws: u in its own space if that is Lagrange; the serendipity
-        brick's (whose edge DOFs are moments, which VTK cannot place) interpolated at the
+        brick's (whose edge DOFs are moments, which VTK cannot place) interpolated now at the
         geometry's nodes (the hexahedra's corners, which the drawing keeps of Q2 too)."""
-        return self.mech.u if self.mech.fidelity.element == "lagrange" else self.u_out
+        if self.mech.fidelity.element == "lagrange":
+            return self.mech.u
+        self.u_out.interpolate(self.mech.u)
+        return self.u_out
 
     # ---------------------------------------------------------------- finish
     def close(self) -> None:

@@ -302,7 +302,6 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
     )
 
 
-
 # The QoI kinds that read the displacement's nodal values (or locate nodes by their coordinates)
 NODAL_QOIS = ("max_displacement", "span", "max_component", "contact", "line_deflection", "interface")
 
