@@ -13,8 +13,10 @@ from the bottom face, z across, channel centred at y_c = wo/2, z = 0:
     scl          the bottom slab y < scl_thickness, full width
     cap          the tip x > length and the cube (stiff: modelled as one stiff solid)
 
-Every interface is a grid line, so the solid is a union of boxes; they are fragmented into
-one conforming model and meshed transfinitely (structured tets, six per hex cell): the thin
+Every interface is a grid line, so the solid is a union of boxes, built into one conforming
+model (``geometry.grid.grid_boxes``: OpenCASCADE's fragment for tetrahedra, Gmsh's built-in
+kernel for hexahedra) and meshed transfinitely (structured tets, six per hex cell, or the hex
+cells themselves): the thin
 layers get exactly the divisions asked for, and elements along the axis may be longer than
 across it (``axial_size_factor``), which keeps a P2 beam-like mesh cheap.  With ``half`` the
 model is cut on its mid-plane z = 0, the plane of bending.
@@ -44,7 +46,7 @@ import math
 
 from .errors import require
 from .gmsh_io import TagNames, Tags, register
-from .grid import fragment_boxes, outer_faces, physical_groups, transfinite
+from .grid import grid_boxes, outer_faces, physical_groups, transfinite
 
 # the parts of the grid ``refine_parts`` refines alone (the module's docstring)
 PARTS = ("axial", "zones", "layers", "spans")
@@ -113,8 +115,8 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
                    fixation_mm: float = 0.0, cube_mm: float = 0.0,
                    half: bool = True, axial_size_factor: float = 2.5, root_zone_mm: float = 0.0,
                    tip_zone_mm: float = 0.0, zone_size_factor: float = 1.0, mesh_size_mm: float = 1.0,
-                   refine: int = 1, refine_parts: dict[str, int] | None = None) -> Tags:
-    """Boxes of the cross-section grid x {fixation, bending segment, tip, cube}, fragmented and tagged.
+                   refine: int = 1, refine_parts: dict[str, int] | None = None, cell: str = "tetrahedron") -> Tags:
+    """Boxes of the cross-section grid x {fixation, bending segment, tip, cube}, one conforming model, tagged.
 
     Along x: the fixation segment [-fixation_mm, 0] (same section, clamped on its outer surface by
     the scene), the bending segment [0, length_mm], the tip [length_mm, length_mm + cap_mm] and the
@@ -124,7 +126,6 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
     """
     import gmsh
 
-    occ = gmsh.model.occ
     yc, L, Lt = wo_mm / 2, length_mm, length_mm + cap_mm
     x_end = Lt + cube_mm
     ys = sorted({0.0, scl_thickness_mm, yc - wf_mm / 2, yc - wf_mm / 2 + fiber_layer_mm, yc - wc_mm / 2,
@@ -142,10 +143,8 @@ def build_actuator(*, wc_mm: float = 8.0, wf_mm: float = 10.0, wo_mm: float = 16
                 kind = region_of(0.5 * (y0 + y1), 0.5 * (z0 + z1), tip, wc_mm, wf_mm, wo_mm, scl_thickness_mm,
                                  fiber_layer_mm)
                 cells.append((kind, (x0, y0, z0, x1, y1, z1)))
-    volumes = fragment_boxes(cells)
-    # The channel is the cavity: remove its boxes (recursive: their unshared faces go too).
-    occ.remove([(3, t) for t in volumes.pop("channel")], recursive=True)
-    occ.synchronize()
+    # The channel is the cavity: its boxes are left out.
+    volumes = grid_boxes(((kind, box) for kind, box in cells if kind != "channel"), cell)
 
     # Structured divisions: axial curves by the axial size, cross-section ones by the mesh size.
     h_cross, h_axial, h_zone = mesh_size_mm, axial_size_factor * mesh_size_mm, zone_size_factor * mesh_size_mm

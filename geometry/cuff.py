@@ -16,8 +16,9 @@ chamber's) across every gap at y = 0, so its six chambers form one cavity; Model
 separate cavities (one inlet each).  The 6 mm inlets themselves are not modelled: a hole of
 that size in a 65 x 190 mm wall carries no load.
 
-Like the actuator, the solid is a union of grid boxes, fragmented and meshed transfinitely
-(structured tets): a thin layer gets exactly the divisions asked for.  ``symmetry = "quarter"``
+Like the actuator, the solid is a union of grid boxes, one conforming model
+(``geometry.grid.grid_boxes``), meshed transfinitely (structured tets, or hexahedra): a thin
+layer gets exactly the divisions asked for.  ``symmetry = "quarter"``
 keeps x >= 0, y >= 0 (the planes x = 0 and y = 0 are symmetry planes of every model with an
 even number of chambers or one chamber).  ``periodic`` (single chamber only) adds half a gap of
 base on each side and tags its end faces ``period``: with u_x = 0 there, it is one inner
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 from .errors import require
 from .gmsh_io import TagNames, Tags, register
-from .grid import fragment_boxes, outer_faces, physical_groups, transfinite
+from .grid import grid_boxes, outer_faces, physical_groups, transfinite
 
 MODELS = ("single", "A", "B")
 
@@ -80,8 +81,8 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
                chamber_height_mm: float = 190.0, gap_mm: float = 10.0, wall_mm: float = 1.0, base_mm: float = 3.0,
                depth_mm: float = 3.0, top_mm: float = 1.0, channel_width_mm: float = 6.0,
                symmetry: str = "quarter", thickness_size_mm: float = 3.0, periodic: bool = False,
-               mesh_size_mm: float = 4.0, refine: int = 1) -> Tags:
-    """Grid boxes of the solid cells, fragmented, meshed transfinitely and tagged."""
+               mesh_size_mm: float = 4.0, refine: int = 1, cell: str = "tetrahedron") -> Tags:
+    """Grid boxes of the solid cells, one conforming model, meshed transfinitely and tagged."""
     import gmsh
 
     W, H, w = chamber_width_mm, chamber_height_mm, wall_mm
@@ -133,7 +134,7 @@ def build_cuff(*, model: str = "single", chambers: int = 6, chamber_width_mm: fl
                 r = kind(0.5 * (xa + xb), 0.5 * (ya + yb), 0.5 * (za + zb))
                 if r is not None and r != "air":
                     cells.append((r, (xa, ya, za, xb, yb, zb)))
-    volumes = fragment_boxes(cells)
+    volumes = grid_boxes(cells, cell)
 
     # Structured divisions: in-plane curves by the mesh size, through-thickness ones by
     # thickness_size_mm, each interval floor(L / h) + 1 elements (geometry.grid.divisions): the

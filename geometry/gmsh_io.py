@@ -127,7 +127,10 @@ CELLS = ("tetrahedron", "hexahedron")
 
 def _generate(b: Builder, dims: dict[str, Any], mesh_size_mm: float, order: int, gmsh: Any,
               say: Callable[[str], None] | None = None, refine: int = 1, cell: str = "tetrahedron") -> Tags:
-    tags = b.build(**dims, mesh_size_mm=mesh_size_mm, refine=refine) if b.takes_mesh_size else b.build(**dims)
+    if b.takes_mesh_size:  # the structured builders: the cell decides how their boxes are joined
+        tags = b.build(**dims, mesh_size_mm=mesh_size_mm, refine=refine, cell=cell)
+    else:
+        tags = b.build(**dims)
     cells = expected_cells(tags, gmsh, mesh_size_mm)
     if cell == "hexahedron":
         # Every volume of a structured builder is a transfinite grid box: with its surfaces

@@ -1,5 +1,5 @@
 """Shared steps of the structured builders (actuator, cuff): a solid made of axis-aligned grid
-boxes, fragmented into one conforming model and meshed transfinitely, so a thin layer gets
+boxes, built as one conforming model and meshed transfinitely, so a thin layer gets
 exactly the divisions asked for.  Call inside a Gmsh session (rank 0)."""
 
 from __future__ import annotations
@@ -10,21 +10,70 @@ from collections.abc import Callable, Iterable
 Box = tuple[float, float, float, float, float, float]
 
 
-def fragment_boxes(cells: Iterable[tuple[str, Box]]) -> dict[str, list[int]]:
-    """Boxes (region, (x0, y0, z0, x1, y1, z1)) fragmented together: region -> volume tags."""
+def grid_boxes(cells: Iterable[tuple[str, Box]], cell: str = "tetrahedron") -> dict[str, list[int]]:
+    """Boxes (region, (x0, y0, z0, x1, y1, z1)) of one rectilinear grid as one conforming model:
+    region -> volume tags.  Boxes left out (a cavity) leave their neighbours' faces on the boundary.
+
+    For hexahedral cells, Gmsh's built-in kernel: neighbouring boxes share their corner points,
+    edges and faces by construction (each made once, keyed by its corners), with no boolean
+    operation.  OpenCASCADE's fragment of the same boxes took 1.0 s of the free fast's meshing,
+    the built-in model 0.06 s (8-10-16 at 6 mm, 342 boxes of cells; docs/fidelity.md).  The boxes
+    must be the cells of one grid: a face that is only part of a neighbour's face would not be
+    joined to it.  ``tests/test_grid.py`` checks every cell and tagged facet against the fragment's.
+
+    For tetrahedra, the fragment (OpenCASCADE).  Gmsh splits each transfinite box into six
+    tetrahedra along diagonals that follow the corner orders of the volume and of its faces.  On
+    the built-in model they are not the fragment's (measured on the actuator: with Gmsh's own
+    corners other tetrahedra; with each box's corners given in the order of OpenCASCADE's box,
+    the same tetrahedra, but the cavity's surface triangles then were not their faces).  The
+    tetrahedral scenes (the block's presets, the cuff, ``fast_tet``) keep the fragment, so their
+    meshes, and the references and records measured on them, stay cell for cell the same."""
     import gmsh
 
-    occ = gmsh.model.occ
-    boxes, kinds = [], []
-    for region, (x0, y0, z0, x1, y1, z1) in cells:
-        boxes.append((3, occ.addBox(x0, y0, z0, x1 - x0, y1 - y0, z1 - z0)))
-        kinds.append(region)
-    _, mapping = occ.fragment(boxes, [])
-    occ.synchronize()
+    cells = list(cells)
+    if cell != "hexahedron":
+        occ = gmsh.model.occ
+        boxes = [(3, occ.addBox(x0, y0, z0, x1 - x0, y1 - y0, z1 - z0)) for _, (x0, y0, z0, x1, y1, z1) in cells]
+        _, mapping = occ.fragment(boxes, [])
+        occ.synchronize()
+        fragments: dict[str, list[int]] = {}
+        for (region, _), children in zip(cells, mapping):
+            fragments.setdefault(region, []).extend(child for _, child in children)
+        return fragments
+
+    geo = gmsh.model.geo
+    points: dict[tuple[float, float, float], int] = {}
+    lines: dict[tuple[int, int], int] = {}
+    faces: dict[frozenset[int], int] = {}
+
+    def point(xyz: tuple[float, float, float]) -> int:
+        if xyz not in points:
+            points[xyz] = geo.addPoint(*xyz)
+        return points[xyz]
+
+    def line(a: int, b: int) -> int:  # signed: negative when the stored line runs b -> a
+        if (b, a) in lines:
+            return -lines[(b, a)]
+        if (a, b) not in lines:
+            lines[(a, b)] = geo.addLine(a, b)
+        return lines[(a, b)]
+
+    def face(corners: tuple[int, int, int, int]) -> int:  # corners in cyclic order
+        key = frozenset(corners)
+        if key not in faces:
+            loop = geo.addCurveLoop([line(a, b) for a, b in zip(corners, corners[1:] + corners[:1])])
+            faces[key] = geo.addPlaneSurface([loop])
+        return faces[key]
+
     volumes: dict[str, list[int]] = {}
-    for region, children in zip(kinds, mapping):
-        for _, child in children:
-            volumes.setdefault(region, []).append(child)
+    for region, (x0, y0, z0, x1, y1, z1) in cells:
+        c = {(i, j, k): point((x, y, z)) for i, x in enumerate((x0, x1)) for j, y in enumerate((y0, y1))
+             for k, z in enumerate((z0, z1))}
+        sides = [face((c[i, 0, 0], c[i, 1, 0], c[i, 1, 1], c[i, 0, 1])) for i in (0, 1)]
+        sides += [face((c[0, j, 0], c[0, j, 1], c[1, j, 1], c[1, j, 0])) for j in (0, 1)]
+        sides += [face((c[0, 0, k], c[1, 0, k], c[1, 1, k], c[0, 1, k])) for k in (0, 1)]
+        volumes.setdefault(region, []).append(geo.addVolume([geo.addSurfaceLoop(sides)]))
+    geo.synchronize()
     return volumes
 
 

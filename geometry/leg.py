@@ -56,7 +56,7 @@ import numpy as np
 
 from .errors import require
 from .gmsh_io import TagNames, Tags, register
-from .grid import fragment_boxes, physical_groups, transfinite
+from .grid import grid_boxes, physical_groups, transfinite
 
 MODELS = ("single", "B")
 REGIONS = ("muscle", "fat", "skin", "medium", "top", "wall", "base")
@@ -128,9 +128,9 @@ def wrap(X: np.ndarray, skin_radius_mm: float) -> np.ndarray:
     return np.column_stack([x, r * np.sin(th), r * np.cos(th)])
 
 
-def build_leg(*, mesh_size_mm: float = 8.0, refine: int = 1, **dims: Any) -> Tags:
-    """Grid boxes in (x, s, r), fragmented, meshed transfinitely, tagged; wrapped after meshing
-    (``map_leg``)."""
+def build_leg(*, mesh_size_mm: float = 8.0, refine: int = 1, cell: str = "tetrahedron", **dims: Any) -> Tags:
+    """Grid boxes in (x, s, r), fragmented (``geometry.grid.grid_boxes``; tetrahedra only), meshed
+    transfinitely, tagged; wrapped after meshing (``map_leg``)."""
     import gmsh
 
     d = _dims(dims)
@@ -187,7 +187,7 @@ def build_leg(*, mesh_size_mm: float = 8.0, refine: int = 1, **dims: Any) -> Tag
                 region = kind(0.5 * (xa + xb), 0.5 * (sa + sb), 0.5 * (ra + rb))
                 if region not in (None, "air"):
                     cells.append((region, (xa, sa, ra, xb, sb, rb)))
-    volumes = fragment_boxes(cells)
+    volumes = grid_boxes(cells, cell)
 
     # Divisions: along the limb and around it by the mesh size; through the radius by
     # thickness_size_mm in the cuff, the medium, the skin and the fat (default one element each:

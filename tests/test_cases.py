@@ -47,7 +47,7 @@ def test_every_case_is_checked_before_meshing(path):
     b = builder(scene.geometry_builder)
     declared = builder_names(scene)
     with gmsh_session(scene.name) as gmsh:
-        kw = {"mesh_size_mm": fid.mesh_size_mm} if b.takes_mesh_size else {}
+        kw = {"mesh_size_mm": fid.mesh_size_mm, "cell": fid.cell} if b.takes_mesh_size else {}
         tags = b.build(**scene.geometry, **kw)
         built = {n for n, t in tags.facets.items() if gmsh.model.getEntitiesForPhysicalGroup(2, t).size}
         cells = expected_cells(tags, gmsh, fid.mesh_size_mm)
