@@ -94,18 +94,48 @@ def load_scene_data(path: str | Path, _chain: tuple[Path, ...] = ()) -> tuple[di
 _LISTS = ("pressure", "bc", "qoi", "stop")
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any], append: set[str] = frozenset()) -> dict[str, Any]:
+def _merge(base: dict[str, Any], over: dict[str, Any], append: set[str] = frozenset(),
+           _at: tuple[str, ...] = ()) -> dict[str, Any]:
     """``extends``: tables merge key by key; any other value replaces the base's, except the
-    lists named in ``append``, which the child's entries extend."""
+    lists named in ``append``, which the child's entries extend.  A ``[fidelity.<name>]`` table
+    that says ``like`` replaces the base's table of that name whole (``_resolve_like``)."""
     out = dict(base)
     for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
+        replaces = _at == ("fidelity",) and isinstance(v, dict) and "like" in v
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and not replaces:
+            out[k] = _merge(out[k], v, _at=(*_at, k))
         elif k in append and isinstance(v, list) and isinstance(out.get(k), list):
             out[k] = out[k] + v
         else:
             out[k] = v
     return out
+
+
+def _resolve_like(tables: dict[str, Any]) -> dict[str, Any]:
+    """``[fidelity.<name>] like = "<other>"``: the fidelity is the scene's fidelity ``other``
+    (itself resolved) with this table's keys merged over it (a ``mesh`` table key by key), so a
+    scene that differs from another fidelity of its own in a few keys says only those.  In a
+    scene that extends another, a table with ``like`` replaces the base's table of its name
+    instead of merging into it (``_merge``): the block scenes' fast is the free scenes' fast_tet,
+    not their fast with some keys changed."""
+    done: dict[str, Any] = {}
+
+    def resolved(name: str, chain: tuple[str, ...]) -> Any:
+        if name in done:
+            return done[name]
+        table = tables[name]
+        if not isinstance(table, dict) or "like" not in table:
+            done[name] = table
+            return table
+        where, other = f"scene.fidelity.{name}.like", table["like"]
+        if not isinstance(other, str) or other not in tables:
+            fail(where, f"{other!r} is not a fidelity of this scene ({', '.join(tables)})")
+        if other in (*chain, name):
+            fail(where, f"forms a cycle ({' -> '.join((*chain, name, other))})")
+        done[name] = _merge(resolved(other, (*chain, name)), {k: v for k, v in table.items() if k != "like"})
+        return done[name]
+
+    return {name: resolved(name, ()) for name in tables}
 
 
 _TOP = {"scene", "geometry", "materials", "pressure", "bc", "fidelity", "solver", "qoi", "gravity", "reference", "stop",
@@ -180,7 +210,7 @@ def scene_from_dict(data: dict[str, Any], source: str = "", path: str = "") -> S
     fids_raw = data.get("fidelity")
     if not isinstance(fids_raw, dict) or not fids_raw:
         fail("scene.fidelity", "needs at least one [fidelity.<name>] table")
-    fidelities = {k: build_table(f"scene.fidelity.{k}", Fidelity, v) for k, v in fids_raw.items()}
+    fidelities = {k: build_table(f"scene.fidelity.{k}", Fidelity, v) for k, v in _resolve_like(fids_raw).items()}
     for k, f in fidelities.items():
         f.check(f"scene.fidelity.{k}")
     default_fid = coerce("scene.scene.fidelity", str, head.get("fidelity", next(iter(fidelities))))

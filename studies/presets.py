@@ -37,12 +37,11 @@ from .pareto import overlay
 from .pareto_families import OLD_BENDING_SOLVER
 from .runner import read_sidecar, run_many
 
-# The fast fidelity of before: P2 tetrahedra at 4 mm, degree-2 quadrature (the free scenes' fast
-# is now serendipity bricks, base_free.toml), its own Newton tolerance unset (0, so the solver's
-# rtol applies) and the ungraded grid (no zones; the scene's axial_size_factor, 8 mm along).
-BASELINE_FIDELITY = ('mesh_size_mm = 4.0\nquadrature_degree = 2\ncell = "tetrahedron"\nelement = "lagrange"\n'
-                     "newton_rtol = 0.0\nmesh = { root_zone_mm = 0.0, tip_zone_mm = 0.0, zone_size_factor = 0.25, "
-                     "axial_size_factor = 2.0 }\n")
+# The fast fidelity of before: the tetrahedral fast_tet (P2 at 4 mm, degree-2 quadrature; the free
+# scenes' fast is now serendipity bricks, base_free.toml) with its own Newton tolerance unset (0,
+# so the solver's rtol applies) and the ungraded grid (no zones; 8 mm along).
+BASELINE_FIDELITY = ('like = "fast_tet"\nnewton_rtol = 0.0\n'
+                     "mesh = { root_zone_mm = 0.0, tip_zone_mm = 0.0, axial_size_factor = 2.0 }\n")
 
 
 def bending_cases() -> list[str]:

@@ -64,3 +64,35 @@ def test_arc_length_refuses_a_volume_controlled_cavity(tmp_path):
                      'continuation = "arc_length"\n')
     with pytest.raises(SceneError, match=r"^scene.solver.continuation: 'arc_length' follows a prescribed"):
         load_scene(child)
+
+
+def test_fidelity_like_takes_another_fidelity_whole(tmp_path):
+    """[fidelity.<name>] like = "<other>": the other fidelity with this table's keys merged over it
+    (its mesh table key by key); in a child scene it replaces the base's table of its name, so
+    nothing of the base's own fast survives."""
+    import dataclasses
+
+    import pytest
+
+    from scenes import SceneError, load_scene
+
+    free = ROOT / "cases" / "bending" / "8-10-16_dragon_skin_10_free.toml"
+    child = tmp_path / "child.toml"
+    child.write_text(f'[scene]\nextends = "{free}"\n[fidelity.fast]\nlike = "fast_tet"\nquadrature_degree = 4\n'
+                     'mesh = { axial_size_factor = 2.0 }\n')
+    base, scene = load_scene(free), load_scene(child)
+    fast, tet = scene.fidelities["fast"], base.fidelities["fast_tet"]
+    assert base.fidelities["fast"].element == "serendipity"  # what a merge would have kept
+    assert fast.element == "lagrange" and fast.cell == "tetrahedron" and fast.mesh_size_mm == tet.mesh_size_mm
+    assert fast.quadrature_degree == 4 and tet.quadrature_degree == 2
+    assert fast.mesh == {**tet.mesh, "axial_size_factor": 2.0} and tet.mesh["axial_size_factor"] == 3.0
+    # the shipped block scenes say only like = "fast_tet" / "accurate_tet"
+    block = load_scene(ROOT / "cases" / "bending" / "8-10-16_dragon_skin_10_block.toml")
+    for name, other in (("fast", "fast_tet"), ("accurate", "accurate_tet")):
+        assert dataclasses.asdict(block.fidelities[name]) == dataclasses.asdict(block.fidelities[other])
+    for text, needle in (('like = "nonsense"', r"^scene.fidelity.fast.like: 'nonsense' is not a fidelity"),
+                         ('like = "fast_tet"\n[fidelity.fast_tet]\nlike = "fast"',
+                          r"^scene.fidelity.fast.*like: forms a cycle")):
+        child.write_text(f'[scene]\nextends = "{free}"\n[fidelity.fast]\n{text}\n')
+        with pytest.raises(SceneError, match=needle):
+            load_scene(child)
