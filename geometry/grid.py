@@ -28,18 +28,26 @@ def grid_boxes(cells: Iterable[tuple[str, Box]], cell: str = "tetrahedron") -> d
     the same tetrahedra, but the cavity's surface triangles then were not their faces).  The
     tetrahedral scenes (the block's presets, the cuff, ``fast_tet``) keep the fragment, so their
     meshes, and the references and records measured on them, stay cell for cell the same."""
+    return _shared_boxes(list(cells)) if cell == "hexahedron" else _fragmented_boxes(list(cells))
+
+
+def _fragmented_boxes(cells: list[tuple[str, Box]]) -> dict[str, list[int]]:
+    """OpenCASCADE boxes, fragmented into one conforming model."""
     import gmsh
 
-    cells = list(cells)
-    if cell != "hexahedron":
-        occ = gmsh.model.occ
-        boxes = [(3, occ.addBox(x0, y0, z0, x1 - x0, y1 - y0, z1 - z0)) for _, (x0, y0, z0, x1, y1, z1) in cells]
-        _, mapping = occ.fragment(boxes, [])
-        occ.synchronize()
-        fragments: dict[str, list[int]] = {}
-        for (region, _), children in zip(cells, mapping):
-            fragments.setdefault(region, []).extend(child for _, child in children)
-        return fragments
+    occ = gmsh.model.occ
+    boxes = [(3, occ.addBox(x0, y0, z0, x1 - x0, y1 - y0, z1 - z0)) for _, (x0, y0, z0, x1, y1, z1) in cells]
+    _, mapping = occ.fragment(boxes, [])
+    occ.synchronize()
+    volumes: dict[str, list[int]] = {}
+    for (region, _), children in zip(cells, mapping):
+        volumes.setdefault(region, []).extend(child for _, child in children)
+    return volumes
+
+
+def _shared_boxes(cells: list[tuple[str, Box]]) -> dict[str, list[int]]:
+    """Built-in-kernel boxes whose corner points, edges and faces are made once and shared."""
+    import gmsh
 
     geo = gmsh.model.geo
     points: dict[tuple[float, float, float], int] = {}
