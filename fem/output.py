@@ -290,7 +290,6 @@ class ResultFolder:
         converged state (``fem.view``); ``mirror``: the axes of the symmetry planes to mirror on."""
         from .view import render_png, write_final_state, write_paraview_script
 
-        self._update()
         # the solution space itself (P2 on straight cells too): quadratic cells render curved
         if write_final_state(self.path, self._drawn(), self.region_out, self.comm) is None:
             return ""
